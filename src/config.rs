@@ -1,0 +1,407 @@
+//! Configuration files: `robot.toml` ([`RobotSpec`]) and their validation.
+//!
+//! Files are read with serde (`deny_unknown_fields`: a misspelt key is an error, not a
+//! silently ignored setting), then validated field by field. Every error names the
+//! file, the dotted field (`markers.width`) and the line where the field stands, found
+//! by re-reading the document with `toml_edit`, which keeps source spans.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::model::kinematics::RobotGeometry;
+
+/// The paper's robot (`calib/srs4.toml`), built into the binary as the default `--robot`.
+pub const BUILTIN_ROBOT_TOML: &str = include_str!("../calib/srs4.toml");
+/// The name under which the built-in robot is reported.
+pub const BUILTIN_ROBOT_PATH: &str = "calib/srs4.toml (built in)";
+
+/// Length units a configuration file may use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Units {
+    /// Millimetres.
+    Mm,
+    /// Centimetres.
+    Cm,
+    /// Metres.
+    M,
+}
+
+impl Units {
+    /// Metres in one of these units.
+    pub fn metres(self) -> f64 {
+        match self {
+            Units::Mm => 1e-3,
+            Units::Cm => 1e-2,
+            Units::M => 1.0,
+        }
+    }
+
+    /// The unit's symbol, as written in the files (`mm`).
+    pub fn symbol(self) -> &'static str {
+        match self {
+            Units::Mm => "mm",
+            Units::Cm => "cm",
+            Units::M => "m",
+        }
+    }
+}
+
+/// An sRGB colour, written `#rrggbb` in the files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rgb(pub [u8; 3]);
+
+impl Rgb {
+    /// Parses `#rrggbb` (case-insensitive).
+    pub fn parse(text: &str) -> Option<Rgb> {
+        let hex = text.strip_prefix('#')?;
+        if hex.len() != 6 || !hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return None;
+        }
+        let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).ok();
+        Some(Rgb([byte(0)?, byte(2)?, byte(4)?]))
+    }
+}
+
+/// `robot.toml`: the robot's dimensions and its skin bands.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// A name for reports.
+    pub name: String,
+    /// Units of every length in the file.
+    pub units: Units,
+    /// Number of bending sections.
+    pub sections: usize,
+    /// Backbone length of one bending section (inextensible).
+    pub section_length: f64,
+    /// Straight backbone offset between adjacent sections.
+    pub section_gap: f64,
+    /// Skin radius.
+    pub radius: f64,
+    /// Distance of each actuator's axis from the neutral axis.
+    pub actuator_radius: f64,
+    /// The coloured bands painted around the skin.
+    pub markers: MarkerSpec,
+}
+
+/// `[markers]` of `robot.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarkerSpec {
+    /// sRGB colour of the bands, `#rrggbb`.
+    pub color: String,
+    /// Optional distinct colour of the band at `positions[0]`; fixes the body's direction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_color: Option<String>,
+    /// Arc lengths of the band centres from the base end (s = 0), increasing.
+    pub positions: Vec<f64>,
+    /// Width of a band along the body.
+    pub width: f64,
+}
+
+impl RobotSpec {
+    /// The paper's robot (`calib/srs4.toml`, compiled in).
+    pub fn builtin() -> Result<RobotSpec> {
+        RobotSpec::from_toml(BUILTIN_ROBOT_TOML, Path::new(BUILTIN_ROBOT_PATH))
+    }
+
+    /// Reads and validates a `robot.toml`.
+    pub fn load(path: &Path) -> Result<RobotSpec> {
+        let text = read_text(path)?;
+        RobotSpec::from_toml(&text, path)
+    }
+
+    /// Parses and validates `robot.toml` text; `path` is only used in error messages.
+    pub fn from_toml(text: &str, path: &Path) -> Result<RobotSpec> {
+        let spec: RobotSpec = parse_toml(text, path)?;
+        spec.validate()
+            .map_err(|(field, message)| field_error(text, path, &field, message))?;
+        Ok(spec)
+    }
+
+    /// Total backbone length from base to tip, in the file's units.
+    pub fn total_length(&self) -> f64 {
+        self.sections as f64 * self.section_length
+            + self.sections.saturating_sub(1) as f64 * self.section_gap
+    }
+
+    /// The body's dimensions in metres, for the kinematic model.
+    pub fn geometry(&self) -> RobotGeometry {
+        let m = self.units.metres();
+        RobotGeometry {
+            sections: self.sections,
+            section_length: self.section_length * m,
+            section_gap: self.section_gap * m,
+            radius: self.radius * m,
+            actuator_radius: self.actuator_radius * m,
+        }
+    }
+
+    /// Checks every field; on failure returns the field's dotted path and the reason.
+    fn validate(&self) -> std::result::Result<(), (String, String)> {
+        let fail = |field: &str, message: String| Err((field.to_string(), message));
+        if self.name.trim().is_empty() {
+            return fail("name", "must not be empty".into());
+        }
+        if self.sections == 0 || self.sections > MAX_SECTIONS {
+            return fail(
+                "sections",
+                format!("must be between 1 and {MAX_SECTIONS}, got {}", self.sections),
+            );
+        }
+        positive("section_length", self.section_length)?;
+        non_negative("section_gap", self.section_gap)?;
+        positive("radius", self.radius)?;
+        positive("actuator_radius", self.actuator_radius)?;
+        if self.actuator_radius >= self.radius {
+            return fail(
+                "actuator_radius",
+                format!(
+                    "must be smaller than the skin radius ({}), got {}",
+                    self.radius, self.actuator_radius
+                ),
+            );
+        }
+        if self.radius * 2.0 >= self.total_length() {
+            return fail(
+                "radius",
+                "the body must be longer than it is thick (radius < half the length)".into(),
+            );
+        }
+        let m = &self.markers;
+        if Rgb::parse(&m.color).is_none() {
+            return fail("markers.color", format!("`{}` is not a #rrggbb colour", m.color));
+        }
+        if let Some(first) = &m.first_color {
+            if Rgb::parse(first).is_none() {
+                return fail("markers.first_color", format!("`{first}` is not a #rrggbb colour"));
+            }
+            if first.eq_ignore_ascii_case(&m.color) {
+                return fail(
+                    "markers.first_color",
+                    "must differ from markers.color, or be left out".into(),
+                );
+            }
+        }
+        positive("markers.width", m.width)?;
+        if m.positions.is_empty() {
+            return fail("markers.positions", "list at least one band position".into());
+        }
+        let length = self.total_length();
+        for (i, &s) in m.positions.iter().enumerate() {
+            let field = format!("markers.positions[{i}]");
+            if !s.is_finite() || s < 0.0 || s > length {
+                return Err((
+                    field,
+                    format!(
+                        "band at {s} {u} is not on the body (0 to {length} {u})",
+                        u = self.units.symbol()
+                    ),
+                ));
+            }
+            if i > 0 && s <= m.positions[i - 1] {
+                return Err((field, "positions must increase from base to tip".into()));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// More sections than any snake robot we know of; guards against typos like 40.
+const MAX_SECTIONS: usize = 32;
+
+fn positive(field: &str, value: f64) -> std::result::Result<(), (String, String)> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err((field.to_string(), format!("must be a positive length, got {value}")))
+    }
+}
+
+fn non_negative(field: &str, value: f64) -> std::result::Result<(), (String, String)> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err((field.to_string(), format!("must be zero or a positive length, got {value}")))
+    }
+}
+
+/// Reads a whole text file, with the path in the error.
+pub fn read_text(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    String::from_utf8(bytes).map_err(|_| Error::Config {
+        path: path.to_path_buf(),
+        field: "(file)".into(),
+        line: None,
+        message: "is not UTF-8 text; is this the right file?".into(),
+    })
+}
+
+/// Deserialises TOML, turning serde's error into a [`Error::Config`] with a line.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T> {
+    toml::from_str(text).map_err(|e| {
+        let line = e.span().map(|span| line_of_offset(text, span.start));
+        let message = e.message().trim().to_string();
+        Error::Config {
+            path: path.to_path_buf(),
+            field: field_from_message(&message).unwrap_or_else(|| "(file)".into()),
+            line,
+            message,
+        }
+    })
+}
+
+/// Best guess at the field a serde message is about: "missing field `radius`".
+fn field_from_message(message: &str) -> Option<String> {
+    let start = message.find('`')? + 1;
+    let len = message[start..].find('`')?;
+    let candidate = &message[start..start + len];
+    let is_key = !candidate.is_empty()
+        && candidate
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.');
+    (message.contains("field") && is_key).then(|| candidate.to_string())
+}
+
+/// A validation error at `field`, with the field's line looked up in the source.
+pub fn field_error(text: &str, path: &Path, field: &str, message: String) -> Error {
+    Error::Config {
+        path: PathBuf::from(path),
+        field: field.to_string(),
+        line: line_of_field(text, field),
+        message,
+    }
+}
+
+/// 1-based line of a dotted field path (`markers.positions[2]`, `block[0].center`).
+pub fn line_of_field(text: &str, field: &str) -> Option<usize> {
+    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    let mut table: &dyn toml_edit::TableLike = doc.as_table();
+    let mut span = None;
+    let segments: Vec<&str> = field.split('.').collect();
+    for (n, segment) in segments.iter().enumerate() {
+        let (key, index) = match segment.split_once('[') {
+            Some((key, rest)) => (key, rest.trim_end_matches(']').parse::<usize>().ok()),
+            None => (*segment, None),
+        };
+        let (key_ref, value) = table.get_key_value(key)?;
+        span = key_ref.span().or_else(|| value.span()).or(span);
+        let last = n + 1 == segments.len();
+        match index {
+            None if last => break,
+            None => table = value.as_table_like()?,
+            Some(i) => {
+                if let Some(array) = value.as_array() {
+                    span = array.get(i).and_then(|v| v.span()).or(span);
+                    break;
+                }
+                let element = value.as_array_of_tables()?.get(i)?;
+                span = element.span().or(span);
+                if last {
+                    break;
+                }
+                table = element;
+            }
+        }
+    }
+    span.map(|s| line_of_offset(text, s.start))
+}
+
+/// 1-based line number of a byte offset.
+pub fn line_of_offset(text: &str, offset: usize) -> usize {
+    text.as_bytes()[..offset.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn srs4_with(replace: &str, with: &str) -> String {
+        let text = BUILTIN_ROBOT_TOML.replace(replace, with);
+        assert_ne!(text, BUILTIN_ROBOT_TOML, "test edit `{replace}` did not apply");
+        text
+    }
+
+    fn config_error(text: &str) -> (String, Option<usize>, String) {
+        match RobotSpec::from_toml(text, Path::new("robot.toml")) {
+            Err(Error::Config { field, line, message, .. }) => (field, line, message),
+            other => panic!("expected a config error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn builtin_robot_is_the_papers() -> Result<()> {
+        let spec = RobotSpec::builtin()?;
+        assert_eq!(spec.sections, 4);
+        assert_eq!(spec.units, Units::Mm);
+        assert!((spec.total_length() - 1110.0).abs() < 1e-9);
+        let g = spec.geometry();
+        assert!((g.section_length - 0.240).abs() < 1e-12);
+        assert!((g.actuator_radius - 0.013).abs() < 1e-12);
+        assert_eq!(spec.markers.positions.len(), 13);
+        Ok(())
+    }
+
+    #[test]
+    fn negative_length_names_field_and_line() {
+        let text = srs4_with("section_length = 240.0", "section_length = -240.0");
+        let (field, line, message) = config_error(&text);
+        assert_eq!(field, "section_length");
+        let expected = text.lines().position(|l| l.starts_with("section_length")).map(|i| i + 1);
+        assert_eq!(line, expected);
+        assert!(message.contains("positive"), "{message}");
+    }
+
+    #[test]
+    fn band_off_the_body_is_refused() {
+        let text = srs4_with("1017.5, 1110.0]", "1017.5, 1200.0]");
+        let (field, line, _) = config_error(&text);
+        assert_eq!(field, "markers.positions[12]");
+        let expected = text.lines().position(|l| l.starts_with("positions")).map(|i| i + 1);
+        assert_eq!(line, expected);
+    }
+
+    #[test]
+    fn unknown_units_and_keys_and_nan_are_refused() {
+        let (_, line, message) = config_error(&srs4_with("units = \"mm\"", "units = \"inch\""));
+        assert!(message.contains("unknown variant"), "{message}");
+        assert_eq!(line, Some(7));
+
+        let (field, _, message) = config_error(&srs4_with("radius = 20.0", "radius = 20.0\nradiu = 3"));
+        assert!(message.contains("unknown field"), "{message}");
+        assert_eq!(field, "radiu");
+
+        let (field, _, _) = config_error(&srs4_with("radius = 20.0", "radius = nan"));
+        assert_eq!(field, "radius");
+        let (field, _, _) = config_error(&srs4_with("section_gap = 50.0", "section_gap = -inf"));
+        assert_eq!(field, "section_gap");
+    }
+
+    #[test]
+    fn syntax_and_type_errors_carry_a_line() {
+        let (_, line, _) = config_error(&srs4_with("sections = 4", "sections = \"four\""));
+        assert_eq!(line, Some(8));
+        let (_, line, _) = config_error(&srs4_with("radius = 20.0", "radius = = 20.0"));
+        assert_eq!(line, Some(11));
+    }
+
+    #[test]
+    fn colours_are_checked() {
+        let (field, _, _) = config_error(&srs4_with("#f2c200", "yellow"));
+        assert_eq!(field, "markers.color");
+        let (field, _, _) = config_error(&srs4_with("#d81e1e", "#F2C200"));
+        assert_eq!(field, "markers.first_color");
+        assert_eq!(Rgb::parse("#1e4bd2"), Some(Rgb([0x1e, 0x4b, 0xd2])));
+        assert_eq!(Rgb::parse("#1e4bd"), None);
+    }
+}

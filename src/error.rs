@@ -1,0 +1,100 @@
+//! The library's error type: one group of variants per stage.
+//!
+//! Every error says what failed and, for configuration files, the file, the field and
+//! the line. [`Error::exit_code`] maps each variant onto the command line's contract:
+//! 2 for bad input (a file we cannot read, a config that does not validate, a flag
+//! value that makes no sense), 1 for an analysis that could not be completed.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in `srs-track`'s library.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    // --- configuration -------------------------------------------------------------
+    /// A configuration file that does not parse or does not validate.
+    #[error("{path}: {location}{field}: {message}", location = line_prefix(*line), path = path.display())]
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// Dotted path of the offending field (`markers.width`), or `(file)` for
+        /// syntax errors that belong to no field.
+        field: String,
+        /// 1-based line of the field in the file, when it is known.
+        line: Option<usize>,
+        /// What is wrong and what to do about it.
+        message: String,
+    },
+
+    // --- input files and flags -------------------------------------------------------
+    /// A flag or argument whose value cannot be used.
+    #[error("{flag}: {message}")]
+    InvalidArgument {
+        /// The flag, e.g. `--steps`.
+        flag: String,
+        /// Why the value is refused.
+        message: String,
+    },
+    /// An input table (CSV) that is malformed.
+    #[error("{path}: line {line}: {message}", path = path.display())]
+    InputTable {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line in the file.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A file that cannot be read.
+    #[error("cannot read {path}: {source}", path = path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+
+    // --- outputs --------------------------------------------------------------------
+    /// An output that cannot be written (folder not writable, disk full, ...).
+    #[error("cannot write {path}: {message}; choose another --out folder", path = path.display())]
+    Write {
+        /// The file or folder.
+        path: PathBuf,
+        /// The cause, as text (several libraries report it).
+        message: String,
+    },
+
+    // --- analysis -------------------------------------------------------------------
+    /// The gait model could not produce a result (e.g. a degenerate body shape).
+    #[error("gait model: {0}")]
+    Model(String),
+
+    /// A stage that a later issue implements.
+    #[error("`{0}` is not implemented yet in this version of srs-track")]
+    NotImplemented(&'static str),
+}
+
+fn line_prefix(line: Option<usize>) -> String {
+    match line {
+        Some(line) => format!("line {line}: "),
+        None => String::new(),
+    }
+}
+
+impl Error {
+    /// The process exit status for this error: 2 for bad input, 1 for failed analysis.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Config { .. }
+            | Error::InvalidArgument { .. }
+            | Error::InputTable { .. }
+            | Error::Read { .. }
+            | Error::Write { .. }
+            | Error::NotImplemented(_) => 2,
+            Error::Model(_) => 1,
+        }
+    }
+}
+
+/// The library's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

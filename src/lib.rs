@@ -1,0 +1,30 @@
+//! `srs-track`: measure a soft robotic snake's gait from video and check it against
+//! the robot's kinematic gait model.
+//!
+//! # Pipeline
+//!
+//! ```text
+//! video ──► calibration ──► tracking ──► motion ──► contacts ──► report
+//! ```
+//!
+//! This version implements the gait model ([`model`]): forward kinematics of the
+//! constant-curvature sections, the sidewinding and helical-rolling targets, inverse
+//! kinematics by optimisation, and predicted ground contacts, with its report
+//! ([`report::model`]). The video stages follow in later versions.
+//!
+//! # Conventions
+//!
+//! - **Model frames:** the robot's base frame {O_b}; the backbone leaves every frame
+//!   along its +z; right-handed. Internally every model length is in metres; reports
+//!   use the robot file's `units`.
+//! - **World frame:** on the floor, X and Y as the floor file's block coordinates, Z up.
+//! - **Image:** pixels, u right, v down, pixel centres at integer coordinates.
+//! - **Time:** `t = frame / fps`; in the model, the phase `t/T` of one gait period.
+//! - **Robot:** arc length `s` from the base end (ξ = 0, section 1) to the tip (ξ = n).
+
+pub mod config;
+pub mod error;
+pub mod model;
+pub mod report;
+
+pub use error::{Error, Result};
