@@ -149,7 +149,10 @@ impl RobotSpec {
         if self.sections == 0 || self.sections > MAX_SECTIONS {
             return fail(
                 "sections",
-                format!("must be between 1 and {MAX_SECTIONS}, got {}", self.sections),
+                format!(
+                    "must be between 1 and {MAX_SECTIONS}, got {}",
+                    self.sections
+                ),
             );
         }
         positive("section_length", self.section_length)?;
@@ -173,11 +176,17 @@ impl RobotSpec {
         }
         let m = &self.markers;
         if Rgb::parse(&m.color).is_none() {
-            return fail("markers.color", format!("`{}` is not a #rrggbb colour", m.color));
+            return fail(
+                "markers.color",
+                format!("`{}` is not a #rrggbb colour", m.color),
+            );
         }
         if let Some(first) = &m.first_color {
             if Rgb::parse(first).is_none() {
-                return fail("markers.first_color", format!("`{first}` is not a #rrggbb colour"));
+                return fail(
+                    "markers.first_color",
+                    format!("`{first}` is not a #rrggbb colour"),
+                );
             }
             if first.eq_ignore_ascii_case(&m.color) {
                 return fail(
@@ -188,7 +197,10 @@ impl RobotSpec {
         }
         positive("markers.width", m.width)?;
         if m.positions.is_empty() {
-            return fail("markers.positions", "list at least one band position".into());
+            return fail(
+                "markers.positions",
+                "list at least one band position".into(),
+            );
         }
         let length = self.total_length();
         for (i, &s) in m.positions.iter().enumerate() {
@@ -217,7 +229,10 @@ fn positive(field: &str, value: f64) -> std::result::Result<(), (String, String)
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err((field.to_string(), format!("must be a positive length, got {value}")))
+        Err((
+            field.to_string(),
+            format!("must be a positive length, got {value}"),
+        ))
     }
 }
 
@@ -225,7 +240,10 @@ fn non_negative(field: &str, value: f64) -> std::result::Result<(), (String, Str
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
-        Err((field.to_string(), format!("must be zero or a positive length, got {value}")))
+        Err((
+            field.to_string(),
+            format!("must be zero or a positive length, got {value}"),
+        ))
     }
 }
 
@@ -328,13 +346,21 @@ mod tests {
 
     fn srs4_with(replace: &str, with: &str) -> String {
         let text = BUILTIN_ROBOT_TOML.replace(replace, with);
-        assert_ne!(text, BUILTIN_ROBOT_TOML, "test edit `{replace}` did not apply");
+        assert_ne!(
+            text, BUILTIN_ROBOT_TOML,
+            "test edit `{replace}` did not apply"
+        );
         text
     }
 
     fn config_error(text: &str) -> (String, Option<usize>, String) {
         match RobotSpec::from_toml(text, Path::new("robot.toml")) {
-            Err(Error::Config { field, line, message, .. }) => (field, line, message),
+            Err(Error::Config {
+                field,
+                line,
+                message,
+                ..
+            }) => (field, line, message),
             other => panic!("expected a config error, got {other:?}"),
         }
     }
@@ -357,7 +383,10 @@ mod tests {
         let text = srs4_with("section_length = 240.0", "section_length = -240.0");
         let (field, line, message) = config_error(&text);
         assert_eq!(field, "section_length");
-        let expected = text.lines().position(|l| l.starts_with("section_length")).map(|i| i + 1);
+        let expected = text
+            .lines()
+            .position(|l| l.starts_with("section_length"))
+            .map(|i| i + 1);
         assert_eq!(line, expected);
         assert!(message.contains("positive"), "{message}");
     }
@@ -367,7 +396,10 @@ mod tests {
         let text = srs4_with("1017.5, 1110.0]", "1017.5, 1200.0]");
         let (field, line, _) = config_error(&text);
         assert_eq!(field, "markers.positions[12]");
-        let expected = text.lines().position(|l| l.starts_with("positions")).map(|i| i + 1);
+        let expected = text
+            .lines()
+            .position(|l| l.starts_with("positions"))
+            .map(|i| i + 1);
         assert_eq!(line, expected);
     }
 
@@ -377,7 +409,8 @@ mod tests {
         assert!(message.contains("unknown variant"), "{message}");
         assert_eq!(line, Some(7));
 
-        let (field, _, message) = config_error(&srs4_with("radius = 20.0", "radius = 20.0\nradiu = 3"));
+        let (field, _, message) =
+            config_error(&srs4_with("radius = 20.0", "radius = 20.0\nradiu = 3"));
         assert!(message.contains("unknown field"), "{message}");
         assert_eq!(field, "radiu");
 

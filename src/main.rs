@@ -1,1 +1,325 @@
-fn main() {}
+//! The `srs-track` command line: flags → checked options → a command's `run()` → exit
+//! code. Everything else lives in the library.
+
+#![allow(clippy::print_stdout, clippy::print_stderr)]
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use srs_track::config::{RobotSpec, BUILTIN_ROBOT_PATH};
+use srs_track::model::gaits::{Gait, RollingParams, SidewindingParams};
+use srs_track::model::ik::IkOptions;
+use srs_track::model::predict::RestRule;
+use srs_track::model::{self, ModelInput, ModelOptions};
+use srs_track::report;
+use srs_track::Error;
+
+/// Measure a soft robotic snake's gait from video, and check it against the
+/// robot's kinematic gait model.
+#[derive(Debug, Parser)]
+#[command(name = "srs-track", version, args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    main: MainArgs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum GaitName {
+    Sidewinding,
+    HelicalRolling,
+}
+
+/// The main job: calibrate, track, measure, compare contacts, write the report.
+#[derive(Debug, Args)]
+struct MainArgs {
+    /// The trial's video.
+    video: Option<PathBuf>,
+    /// The floor layout (`floor.toml`).
+    #[arg(long)]
+    calib: Option<PathBuf>,
+    /// The robot (`robot.toml`); default: the paper's robot.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// The gait, for the predicted contacts.
+    #[arg(long, value_enum)]
+    gait: Option<GaitName>,
+    /// Gait frequency (Hz); estimated from the motion if left out.
+    #[arg(long)]
+    freq: Option<f64>,
+    /// Output folder; default `reports/<video stem>/`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also write `overlay.mp4`.
+    #[arg(long)]
+    overlay: bool,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// The gait model alone: IK, jointspace trajectories, predicted contacts.
+    Model(ModelArgs),
+    /// Calibration alone, with its pictures and errors.
+    Calibrate {
+        /// An image or a video of the floor with its blocks.
+        image_or_video: PathBuf,
+        /// The floor layout (`floor.toml`).
+        #[arg(long)]
+        calib: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Render a synthetic trial with exact ground truth.
+    Synth {
+        /// The gait to simulate.
+        #[arg(long, value_enum)]
+        gait: GaitName,
+        /// Gait frequency (Hz).
+        #[arg(long)]
+        freq: Option<f64>,
+        /// Clip length (s).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Random seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// The paper's velocity table from many trials.
+    Table {
+        /// Trial summaries (`summary.json`).
+        summaries: Vec<PathBuf>,
+        /// Output format: md, tex or csv.
+        #[arg(long)]
+        format: Option<String>,
+    },
+    /// Every trial of a manifest, then the combined table and sweep plots.
+    Batch {
+        /// The manifest (`TRIALS.csv`).
+        trials: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Parallel jobs.
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+}
+
+/// `srs-track model`.
+#[derive(Debug, Args)]
+struct ModelArgs {
+    /// The gait to fit over one period.
+    #[arg(
+        long,
+        value_enum,
+        required_unless_present = "joints",
+        conflicts_with = "joints"
+    )]
+    gait: Option<GaitName>,
+    /// Forward kinematics only: actuator length changes in the `joints.csv` format
+    /// (robot units; `l_i3` optional).
+    #[arg(long, value_name = "JOINTS.csv")]
+    joints: Option<PathBuf>,
+    /// The robot (`robot.toml`); default: the paper's robot (calib/srs4.toml).
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Output folder; default `reports/model-<gait>/` or `reports/model-<joints stem>/`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Instants per period.
+    #[arg(long, default_value_t = 20)]
+    steps: usize,
+    /// Sidewinding: lateral amplitude A_y (m).
+    #[arg(long, default_value_t = SidewindingParams::default().ay)]
+    ay: f64,
+    /// Sidewinding: vertical amplitude A_z (m).
+    #[arg(long, default_value_t = SidewindingParams::default().az)]
+    az: f64,
+    /// Sidewinding: lateral frequency f_y (cycles per metre of the curve).
+    #[arg(long, default_value_t = SidewindingParams::default().fy)]
+    fy: f64,
+    /// Sidewinding: vertical frequency f_z (cycles per metre of the curve).
+    #[arg(long, default_value_t = SidewindingParams::default().fz)]
+    fz: f64,
+    /// Sidewinding: phase shift β between the two (rad).
+    #[arg(long, default_value_t = SidewindingParams::default().beta)]
+    beta: f64,
+    /// Rolling: bending angle φ0 of every section (degrees).
+    #[arg(long, default_value_t = 45.0)]
+    phi0_deg: f64,
+    /// Rolling: phase shift ϑ between adjacent sections (degrees); 0 is planar rolling.
+    #[arg(long, default_value_t = 60.0)]
+    phase_shift_deg: f64,
+    /// How the resting pose is chosen for the contact count (MATH.md §7).
+    #[arg(long, value_enum, default_value_t = RestRule::C)]
+    rest: RestRule,
+    /// Contact tolerance (mm).
+    #[arg(long, default_value_t = 5.0)]
+    tol_mm: f64,
+    /// Seed of the IK's random starts.
+    #[arg(long, default_value_t = IkOptions::default().seed)]
+    seed: u64,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), Error> {
+    match cli.command {
+        Some(Command::Model(args)) => run_model(args),
+        Some(Command::Calibrate { .. }) => Err(Error::NotImplemented("srs-track calibrate")),
+        Some(Command::Synth { .. }) => Err(Error::NotImplemented("srs-track synth")),
+        Some(Command::Table { .. }) => Err(Error::NotImplemented("srs-track table")),
+        Some(Command::Batch { .. }) => Err(Error::NotImplemented("srs-track batch")),
+        None => match cli.main.video {
+            Some(_) => Err(Error::NotImplemented(
+                "srs-track VIDEO --calib FLOOR.toml (the main job)",
+            )),
+            None => Err(Error::InvalidArgument {
+                flag: "VIDEO".into(),
+                message:
+                    "give a video and --calib FLOOR.toml, or a command; see `srs-track --help`"
+                        .into(),
+            }),
+        },
+    }
+}
+
+fn load_robot(path: Option<&Path>) -> Result<(RobotSpec, String), Error> {
+    match path {
+        Some(p) => Ok((RobotSpec::load(p)?, p.display().to_string())),
+        None => Ok((RobotSpec::builtin()?, BUILTIN_ROBOT_PATH.to_string())),
+    }
+}
+
+fn run_model(args: ModelArgs) -> Result<(), Error> {
+    let (robot, robot_source) = load_robot(args.robot.as_deref())?;
+    let geometry = robot.geometry();
+    let (input, source, default_out) = match (&args.joints, args.gait) {
+        (Some(path), _) => {
+            let rows = report::model::read_joints(path, &robot)?;
+            let stem = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            (
+                ModelInput::Joints(rows),
+                path.display().to_string(),
+                format!("model-{stem}"),
+            )
+        }
+        (None, Some(GaitName::Sidewinding)) => {
+            let p = SidewindingParams {
+                ay: args.ay,
+                az: args.az,
+                fy: args.fy,
+                fz: args.fz,
+                beta: args.beta,
+            };
+            (
+                ModelInput::Gait(Gait::Sidewinding(p)),
+                robot_source.clone(),
+                "model-sidewinding".into(),
+            )
+        }
+        (None, Some(GaitName::HelicalRolling)) => {
+            let p = RollingParams {
+                phi0: args.phi0_deg.to_radians(),
+                phase_shift: args.phase_shift_deg.to_radians(),
+            };
+            (
+                ModelInput::Gait(Gait::HelicalRolling(p)),
+                robot_source.clone(),
+                "model-helical-rolling".into(),
+            )
+        }
+        (None, None) => {
+            return Err(Error::InvalidArgument {
+                flag: "--gait".into(),
+                message: "give --gait G or --joints FILE.csv".into(),
+            })
+        }
+    };
+    let out = args
+        .out
+        .unwrap_or_else(|| Path::new("reports").join(default_out));
+    if let Some(joints) = &args.joints {
+        refuse_overwriting_input(joints, &out)?;
+    }
+    let options = ModelOptions {
+        steps: args.steps,
+        rest: args.rest,
+        tolerance_m: args.tol_mm * 1e-3,
+        ik: IkOptions {
+            seed: args.seed,
+            ..IkOptions::default()
+        },
+    };
+    let bar = progress_bar(args.quiet);
+    let result = model::run_with_progress(geometry, &input, &options, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let result = result?;
+    report::model::write(&result, &robot, &source, &out)?;
+    print!("{}", report::model::stdout_table(&result));
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+/// `--out` must not be the folder an input lives in under a name we write.
+fn refuse_overwriting_input(input: &Path, out: &Path) -> Result<(), Error> {
+    let (Ok(input), Ok(out)) = (input.canonicalize(), out.canonicalize()) else {
+        return Ok(());
+    };
+    let clash = report::model::MODEL_FILES
+        .iter()
+        .any(|name| out.join(name) == input);
+    if clash {
+        return Err(Error::InvalidArgument {
+            flag: "--out".into(),
+            message: format!(
+                "{} would overwrite the input {}; choose another folder",
+                out.display(),
+                input.display()
+            ),
+        });
+    }
+    Ok(())
+}
+
+fn progress_bar(quiet: bool) -> ProgressBar {
+    let bar = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
+    if quiet {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{msg:>8} [{bar:30}] {pos}/{len} steps, {per_sec}, {eta} left",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message("model");
+    bar
+}

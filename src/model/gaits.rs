@@ -91,7 +91,9 @@ pub struct GaitInstant {
 /// ξ of the fit points: k/15, k = 0 … 15n.
 pub fn fit_points(geometry: &RobotGeometry) -> Vec<f64> {
     let count = POINTS_PER_SECTION * geometry.sections;
-    (0..=count).map(|k| k as f64 / POINTS_PER_SECTION as f64).collect()
+    (0..=count)
+        .map(|k| k as f64 / POINTS_PER_SECTION as f64)
+        .collect()
 }
 
 impl Gait {
@@ -244,7 +246,11 @@ fn sidewinding_instant(p: &SidewindingParams, geometry: &RobotGeometry, phase: f
 }
 
 /// The rolling gait's joints at phase t/T: section i bent by φ0 towards 2πt/T + iϑ.
-pub fn rolling_joints(p: &RollingParams, geometry: &RobotGeometry, phase: f64) -> Vec<SectionJoints> {
+pub fn rolling_joints(
+    p: &RollingParams,
+    geometry: &RobotGeometry,
+    phase: f64,
+) -> Vec<SectionJoints> {
     (0..geometry.sections)
         .map(|i| {
             let theta = TAU * phase + i as f64 * p.phase_shift;
@@ -256,7 +262,10 @@ pub fn rolling_joints(p: &RollingParams, geometry: &RobotGeometry, phase: f64) -
 fn rolling_instant(p: &RollingParams, geometry: &RobotGeometry, phase: f64) -> GaitInstant {
     let joints = rolling_joints(p, geometry, phase);
     let pose = RobotPose::in_base_frame(*geometry, &joints);
-    let targets = fit_points(geometry).into_iter().map(|xi| pose.point_at(xi)).collect();
+    let targets = fit_points(geometry)
+        .into_iter()
+        .map(|xi| pose.point_at(xi))
+        .collect();
     GaitInstant {
         phase,
         base: None,
@@ -280,9 +289,16 @@ mod tests {
         let p = SidewindingParams::default();
         let base = p.frame(0.0);
         // q_b = [0, 0, 0.043301, 0, 1.455170, 1.192113]: Rz(γ)Ry(β).
-        let expected = crate::model::kinematics::base_frame([0.0, 0.0, 0.043301, 0.0, 1.455170, 1.192113]);
-        assert_close(base.translation.vector.as_slice(), expected.translation.vector.as_slice(), 1e-6);
-        let diff = (base.rotation.matrix() - expected.rotation.matrix()).abs().max();
+        let expected =
+            crate::model::kinematics::base_frame([0.0, 0.0, 0.043301, 0.0, 1.455170, 1.192113]);
+        assert_close(
+            base.translation.vector.as_slice(),
+            expected.translation.vector.as_slice(),
+            1e-6,
+        );
+        let diff = (base.rotation.matrix() - expected.rotation.matrix())
+            .abs()
+            .max();
         assert!(diff < 1e-6, "rotation differs by {diff}");
     }
 
@@ -292,9 +308,21 @@ mod tests {
         let inst = Gait::Sidewinding(SidewindingParams::default()).instant(&g, 0.0);
         assert_eq!(inst.targets.len(), 61);
         assert_close(inst.targets[0].coords.as_slice(), &[0.0; 3], 1e-12);
-        assert_close(inst.targets[15].coords.as_slice(), &[0.040840, -0.035920, 0.225485], 1e-6);
-        assert_close(inst.targets[30].coords.as_slice(), &[0.097198, -0.250639, 0.062252], 1e-6);
-        assert_close(inst.targets[60].coords.as_slice(), &[0.026614, -0.466077, 0.287068], 1e-6);
+        assert_close(
+            inst.targets[15].coords.as_slice(),
+            &[0.040840, -0.035920, 0.225485],
+            1e-6,
+        );
+        assert_close(
+            inst.targets[30].coords.as_slice(),
+            &[0.097198, -0.250639, 0.062252],
+            1e-6,
+        );
+        assert_close(
+            inst.targets[60].coords.as_slice(),
+            &[0.026614, -0.466077, 0.287068],
+            1e-6,
+        );
     }
 
     #[test]
@@ -303,7 +331,11 @@ mod tests {
         let x = p.walk(0.1, 0.37);
         assert!((p.arc_length(0.1, x) - 0.37).abs() < 1e-12);
         // A straight curve: arc length is the abscissa.
-        let flat = SidewindingParams { ay: 0.0, az: 0.0, ..p };
+        let flat = SidewindingParams {
+            ay: 0.0,
+            az: 0.0,
+            ..p
+        };
         assert!((flat.walk(0.0, 0.5) - 0.5).abs() < 1e-12);
     }
 

@@ -46,6 +46,8 @@ const MAX_START_PHI: f64 = PI * (1.0 - 1e-9);
 pub struct IkOptions {
     /// Random starts per instant, on top of the warm, symmetric and straight ones.
     pub random_starts: usize,
+    /// Random starts at the first instant, which has no warm start.
+    pub first_random_starts: usize,
     /// Seed of the random starts: the same seed gives the same trajectory.
     pub seed: u64,
 }
@@ -53,7 +55,8 @@ pub struct IkOptions {
 impl Default for IkOptions {
     fn default() -> Self {
         IkOptions {
-            random_starts: 4,
+            random_starts: 2,
+            first_random_starts: 8,
             seed: 1,
         }
     }
@@ -69,18 +72,19 @@ pub struct IkSolution {
 }
 
 /// The paper's cost F(q) for `joints` against `targets` at fit points `xi`.
-pub fn cost(geometry: &RobotGeometry, xi: &[f64], targets: &[Point3<f64>], joints: &[SectionJoints]) -> f64 {
+pub fn cost(
+    geometry: &RobotGeometry,
+    xi: &[f64],
+    targets: &[Point3<f64>],
+    joints: &[SectionJoints],
+) -> f64 {
     let pose = RobotPose::in_base_frame(*geometry, joints);
     let fit: f64 = xi
         .iter()
         .zip(targets)
         .map(|(&x, f)| (pose.point_at(x) - f).norm())
         .sum();
-    let reg: f64 = joints
-        .iter()
-        .flat_map(|q| q.lengths())
-        .map(|l| l * l)
-        .sum();
+    let reg: f64 = joints.iter().flat_map(|q| q.lengths()).map(|l| l * l).sum();
     fit + reg
 }
 
@@ -169,7 +173,10 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for IkProblem<'_> {
             values.extend_from_slice(e.as_slice());
         }
         values.extend(self.lengths.iter().map(|l| l * std::f64::consts::SQRT_2));
-        values.iter().all(|v| v.is_finite()).then(|| DVector::from_vec(values))
+        values
+            .iter()
+            .all(|v| v.is_finite())
+            .then(|| DVector::from_vec(values))
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
@@ -242,7 +249,10 @@ pub fn solve_from(
         }
         let gain = best.cost - value;
         params = solved.params;
-        best = IkSolution { joints, cost: value };
+        best = IkSolution {
+            joints,
+            cost: value,
+        };
         if gain <= OUTER_TOLERANCE * value.max(1e-9) {
             break;
         }
@@ -266,7 +276,12 @@ pub fn solve_multistart(
     }
     best.unwrap_or_else(|| IkSolution {
         joints: vec![SectionJoints::default(); geometry.sections],
-        cost: cost(geometry, xi, targets, &vec![SectionJoints::default(); geometry.sections]),
+        cost: cost(
+            geometry,
+            xi,
+            targets,
+            &vec![SectionJoints::default(); geometry.sections],
+        ),
     })
 }
 
@@ -276,6 +291,7 @@ pub fn solve_period(
     xi: &[f64],
     targets: &[Vec<Point3<f64>>],
     options: &IkOptions,
+    on_instant: &mut dyn FnMut(usize),
 ) -> Vec<IkSolution> {
     let steps = targets.len();
     let sections = geometry.sections;
@@ -290,10 +306,23 @@ pub fn solve_period(
         }
         if steps % 2 == 0 && n >= steps / 2 {
             let opposite = &solutions[n - steps / 2].joints;
-            starts.push(opposite.iter().map(|q| SectionJoints { l1: -q.l1, l2: -q.l2 }).collect());
+            starts.push(
+                opposite
+                    .iter()
+                    .map(|q| SectionJoints {
+                        l1: -q.l1,
+                        l2: -q.l2,
+                    })
+                    .collect(),
+            );
         }
         starts.push(straight.clone());
-        for _ in 0..options.random_starts {
+        let random = if n == 0 {
+            options.first_random_starts
+        } else {
+            options.random_starts
+        };
+        for _ in 0..random {
             starts.push(
                 (0..sections)
                     .map(|_| {
@@ -305,20 +334,19 @@ pub fn solve_period(
             );
         }
         solutions.push(solve_multistart(geometry, xi, target, &starts));
+        on_instant(n + 1);
     }
     // Close the period: restart each instant from its neighbours, both ways round.
-    for _sweep in 0..2 {
-        for n in (0..steps).chain((0..steps).rev()) {
-            for neighbour in [(n + steps - 1) % steps, (n + 1) % steps] {
-                if neighbour == n {
-                    continue;
-                }
-                let start = solutions[neighbour].joints.clone();
-                let sol = solve_from(geometry, xi, &targets[n], &start);
-                if sol.cost < solutions[n].cost - 1e-9 {
-                    solutions[n] = sol;
-                }
-            }
+    let forward = (0..steps).map(|n| (n, (n + steps - 1) % steps));
+    let backward = (0..steps).rev().map(|n| (n, (n + 1) % steps));
+    for (n, neighbour) in forward.chain(backward) {
+        if neighbour == n {
+            continue;
+        }
+        let start = solutions[neighbour].joints.clone();
+        let sol = solve_from(geometry, xi, &targets[n], &start);
+        if sol.cost < solutions[n].cost - 1e-9 {
+            solutions[n] = sol;
         }
     }
     solutions
@@ -331,7 +359,13 @@ mod tests {
 
     #[test]
     fn parameter_map_round_trips_and_respects_the_bound() {
-        for &(u, v) in &[(0.0, 0.0), (1e-9, -2e-9), (1.2, -0.3), (-2.9, 0.8), (0.0, 3.1)] {
+        for &(u, v) in &[
+            (0.0, 0.0),
+            (1e-9, -2e-9),
+            (1.2, -0.3),
+            (-2.9, 0.8),
+            (0.0, 3.1),
+        ] {
             let (a, b) = from_curvature(u, v);
             let (u2, v2) = to_curvature(a, b);
             assert!((u - u2).abs() < 1e-9 && (v - v2).abs() < 1e-9, "({u}, {v})");
@@ -348,10 +382,15 @@ mod tests {
         let g = RobotGeometry::srs4();
         let xi = fit_points(&g);
         let inst = Gait::Sidewinding(SidewindingParams::default()).instant(&g, 0.0);
-        let sol = solve_period(&g, &xi, &[inst.targets], &IkOptions::default()).remove(0);
+        let sol =
+            solve_period(&g, &xi, &[inst.targets], &IkOptions::default(), &mut |_| ()).remove(0);
         // MATH.md §8: F = 2.428286 at the optimum; a correct solver reaches it ± 1e-5 or lower.
         assert!(sol.cost <= 2.428286 + 1e-5, "F = {}", sol.cost);
-        let phis: Vec<f64> = sol.joints.iter().map(|q| q.bend(g.actuator_radius).0).collect();
+        let phis: Vec<f64> = sol
+            .joints
+            .iter()
+            .map(|q| q.bend(g.actuator_radius).0)
+            .collect();
         for (phi, expected) in phis.iter().zip([1.21, 2.03, 2.98, 0.54]) {
             assert!((phi - expected).abs() < 0.01, "φ = {phis:?}");
         }
@@ -361,9 +400,14 @@ mod tests {
     fn half_amplitude_sidewinding_reaches_its_reference() {
         let g = RobotGeometry::srs4();
         let xi = fit_points(&g);
-        let p = SidewindingParams { ay: 0.1, az: 0.025, ..Default::default() };
+        let p = SidewindingParams {
+            ay: 0.1,
+            az: 0.025,
+            ..Default::default()
+        };
         let inst = Gait::Sidewinding(p).instant(&g, 0.0);
-        let sol = solve_period(&g, &xi, &[inst.targets], &IkOptions::default()).remove(0);
+        let sol =
+            solve_period(&g, &xi, &[inst.targets], &IkOptions::default(), &mut |_| ()).remove(0);
         assert!(sol.cost <= 2.338415 + 1e-5, "F = {}", sol.cost);
     }
 
@@ -373,7 +417,14 @@ mod tests {
         let xi = fit_points(&g);
         let p = RollingParams::default();
         let inst = Gait::HelicalRolling(p).instant(&g, 0.0);
-        let sol = solve_period(&g, &xi, &[inst.targets.clone()], &IkOptions::default()).remove(0);
+        let sol = solve_period(
+            &g,
+            &xi,
+            &[inst.targets.clone()],
+            &IkOptions::default(),
+            &mut |_| (),
+        )
+        .remove(0);
         // MATH.md §8: F = Σl² = 6.2551e-4 at the exact joints.
         assert!(sol.cost <= 6.2551e-4 + 1e-5, "F = {}", sol.cost);
         let exact = rolling_joints(&p, &g, 0.0);
@@ -383,6 +434,9 @@ mod tests {
             .zip(&exact)
             .map(|(a, b)| (a.l1 - b.l1).abs().max((a.l2 - b.l2).abs()))
             .fold(0.0, f64::max);
-        assert!(worst < 1e-7, "joints differ from the closed form by {worst} m");
+        assert!(
+            worst < 1e-7,
+            "joints differ from the closed form by {worst} m"
+        );
     }
 }

@@ -218,8 +218,16 @@ impl RobotPose {
     /// # Panics
     /// If `joints.len()` differs from the number of sections (a programming error:
     /// inputs are checked where they are read).
-    pub fn new(geometry: RobotGeometry, joints: &[SectionJoints], base: IsometryMatrix3<f64>) -> Self {
-        assert_eq!(joints.len(), geometry.sections, "one SectionJoints per section");
+    pub fn new(
+        geometry: RobotGeometry,
+        joints: &[SectionJoints],
+        base: IsometryMatrix3<f64>,
+    ) -> Self {
+        assert_eq!(
+            joints.len(),
+            geometry.sections,
+            "one SectionJoints per section"
+        );
         let gap = Translation3::new(0.0, 0.0, geometry.section_gap);
         let mut section_bases = Vec::with_capacity(joints.len());
         let mut frame = base;
@@ -256,7 +264,8 @@ impl RobotPose {
     pub fn frame_at(&self, xi: f64) -> IsometryMatrix3<f64> {
         let (i, local) = self.geometry.split_xi(xi);
         let g = &self.geometry;
-        self.section_bases[i] * section_frame(self.joints[i], local, g.section_length, g.actuator_radius)
+        self.section_bases[i]
+            * section_frame(self.joints[i], local, g.section_length, g.actuator_radius)
     }
 
     /// Neutral-axis point at ξ ∈ [0, n].
@@ -280,7 +289,13 @@ impl RobotPose {
         let along = s - i as f64 * pitch;
         let r = g.actuator_radius;
         if along <= g.section_length {
-            self.section_bases[i] * section_frame(self.joints[i], along / g.section_length, g.section_length, r)
+            self.section_bases[i]
+                * section_frame(
+                    self.joints[i],
+                    along / g.section_length,
+                    g.section_length,
+                    r,
+                )
         } else {
             let tip = section_frame(self.joints[i], 1.0, g.section_length, r);
             self.section_bases[i] * tip * Translation3::new(0.0, 0.0, along - g.section_length)
@@ -322,14 +337,23 @@ mod tests {
         assert_point(pose.point_at(4.0), [0.0, 0.0, 1.11]);
         assert_point(pose.point_at(1.0), [0.0, 0.0, 0.24]);
         assert_point(pose.point_at(1.5), [0.0, 0.0, 0.29 + 0.12]);
-        assert_point(pose.frame_at_arc_length(0.265) * Point3::origin(), [0.0, 0.0, 0.265]);
+        assert_point(
+            pose.frame_at_arc_length(0.265) * Point3::origin(),
+            [0.0, 0.0, 0.265],
+        );
     }
 
     #[test]
     fn single_bend_matches_the_closed_form_arc() {
         // A section bent by φ in direction θ is an arc of radius L/φ.
         let g = RobotGeometry::srs4();
-        for &(phi, theta) in &[(FRAC_PI_2, 0.0), (1.0, 0.7), (PI, -2.0), (1e-5, 1.0), (2e-3, 3.0)] {
+        for &(phi, theta) in &[
+            (FRAC_PI_2, 0.0),
+            (1.0, 0.7),
+            (PI, -2.0),
+            (1e-5, 1.0),
+            (2e-3, 3.0),
+        ] {
             let q = SectionJoints::from_bend(phi, theta, g.actuator_radius);
             let (phi2, theta2) = q.bend(g.actuator_radius);
             assert!((phi2 - phi).abs() < 1e-12 && (theta2 - theta).abs() < 1e-9);
@@ -374,12 +398,20 @@ mod tests {
     fn reference_qa() {
         let g = RobotGeometry::srs4();
         let q = q_a();
-        let expected = [(0.769231, PI), (0.940016, -0.857072), (1.332347, -FRAC_PI_2), (1.281025, 0.766163)];
+        let expected = [
+            (0.769231, PI),
+            (0.940016, -0.857072),
+            (1.332347, -FRAC_PI_2),
+            (1.281025, 0.766163),
+        ];
         for (qi, (phi, theta)) in q.iter().zip(expected) {
             let (p, t) = qi.bend(g.actuator_radius);
             // θ = π and θ = -π are the same direction.
             let dt = (t - theta).rem_euclid(std::f64::consts::TAU);
-            assert!((p - phi).abs() < 1e-6 && dt.min(std::f64::consts::TAU - dt) < 1e-6, "{p} {t}");
+            assert!(
+                (p - phi).abs() < 1e-6 && dt.min(std::f64::consts::TAU - dt) < 1e-6,
+                "{p} {t}"
+            );
         }
         let pose = RobotPose::in_base_frame(g, &q);
         assert_point(pose.point_at(1.0), [-0.087845, 0.0, 0.217022]);
@@ -387,13 +419,22 @@ mod tests {
         assert_point(pose.point_at(4.0), [-0.041033, -0.544427, 0.563416]);
         let axis = pose.frame_at(4.0).rotation * Vector3::z();
         assert_point(Point3::from(axis), [0.674788, -0.387580, 0.628047]);
-        assert_point(pose.skin_point(2.5, FRAC_PI_2, 0.020), [-0.215710, -0.202646, 0.573016]);
+        assert_point(
+            pose.skin_point(2.5, FRAC_PI_2, 0.020),
+            [-0.215710, -0.202646, 0.573016],
+        );
 
         let based = RobotPose::new(g, &q, base_frame([0.1, -0.2, 0.05, 0.3, -0.2, 0.5]));
         assert_point(based.point_at(4.0), [0.328095, -0.857781, 0.411688]);
 
-        let wide = RobotGeometry { actuator_radius: 0.020, ..g };
-        assert_point(RobotPose::in_base_frame(wide, &q).point_at(4.0), [-0.080004, -0.485722, 0.826144]);
+        let wide = RobotGeometry {
+            actuator_radius: 0.020,
+            ..g
+        };
+        assert_point(
+            RobotPose::in_base_frame(wide, &q).point_at(4.0),
+            [-0.080004, -0.485722, 0.826144],
+        );
     }
 
     #[test]
@@ -418,7 +459,8 @@ mod tests {
         let mut length = 0.0;
         let mut prev = pose.frame_at_arc_length(0.0) * Point3::origin();
         for k in 1..=n {
-            let p = pose.frame_at_arc_length(g.total_length() * k as f64 / n as f64) * Point3::origin();
+            let p =
+                pose.frame_at_arc_length(g.total_length() * k as f64 / n as f64) * Point3::origin();
             length += (p - prev).norm();
             prev = p;
         }

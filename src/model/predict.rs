@@ -111,7 +111,10 @@ impl BodySamples {
 
     /// Centre of mass (uniform mass per length).
     pub fn centre_of_mass(&self) -> Point3<f64> {
-        let sum = self.centres.iter().fold(Vector3::zeros(), |acc, c| acc + c.coords);
+        let sum = self
+            .centres
+            .iter()
+            .fold(Vector3::zeros(), |acc, c| acc + c.coords);
         Point3::from(sum / self.centres.len() as f64)
     }
 
@@ -193,7 +196,11 @@ pub fn predict_contacts(pose: &RobotPose, rule: RestRule, tol: f64) -> Result<Co
     if rule == RestRule::A {
         let up = Vector3::z();
         let (count, by_tolerance) = counts_for(&up);
-        return Ok(ContactPrediction { count, up, by_tolerance });
+        return Ok(ContactPrediction {
+            count,
+            up,
+            by_tolerance,
+        });
     }
 
     let com = samples.centre_of_mass();
@@ -204,7 +211,9 @@ pub fn predict_contacts(pose: &RobotPose, rule: RestRule, tol: f64) -> Result<Co
         .map_err(|e| Error::Model(format!("convex hull of the body failed: {e:?}")))?;
     let mut facets = Vec::new();
     for facet in qh.facets() {
-        let Some(normal) = facet.normal() else { continue };
+        let Some(normal) = facet.normal() else {
+            continue;
+        };
         let outward = Vector3::new(normal[0], normal[1], normal[2]);
         // Qhull's plane: outward·x + offset = 0, negative inside.
         let com_height = -(outward.dot(&com.coords) + facet.offset());
@@ -228,13 +237,19 @@ pub fn predict_contacts(pose: &RobotPose, rule: RestRule, tol: f64) -> Result<Co
             .iter()
             .filter(|f| f.stable)
             .max_by(|a, b| a.inward.z.total_cmp(&b.inward.z)),
-        _ => facets.iter().min_by(|a, b| a.com_height.total_cmp(&b.com_height)),
+        _ => facets
+            .iter()
+            .min_by(|a, b| a.com_height.total_cmp(&b.com_height)),
     }
     .ok_or_else(|| Error::Model("the body's convex hull has no stable facet".into()))?;
     let up = chosen.inward;
     let (count, by_tolerance) = counts_for(&up);
     if rule != RestRule::D {
-        return Ok(ContactPrediction { count, up, by_tolerance });
+        return Ok(ContactPrediction {
+            count,
+            up,
+            by_tolerance,
+        });
     }
 
     // Rule D: distinct skin points on the chosen plane (hull vertices, and the points
@@ -252,9 +267,15 @@ pub fn predict_contacts(pose: &RobotPose, rule: RestRule, tol: f64) -> Result<Co
     let clusters = if on_plane.is_empty() {
         0
     } else {
-        1 + on_plane.windows(2).filter(|w| w[1] - w[0] > CLUSTER_GAP_M).count()
+        1 + on_plane
+            .windows(2)
+            .filter(|w| w[1] - w[0] > CLUSTER_GAP_M)
+            .count()
     };
-    let by_tolerance = REPORTED_TOLERANCES_M.iter().map(|&t| (t, clusters)).collect();
+    let by_tolerance = REPORTED_TOLERANCES_M
+        .iter()
+        .map(|&t| (t, clusters))
+        .collect();
     Ok(ContactPrediction {
         count: clusters,
         up,
@@ -263,11 +284,19 @@ pub fn predict_contacts(pose: &RobotPose, rule: RestRule, tol: f64) -> Result<Co
 }
 
 /// Whether `point` (on the facet's plane) lies inside the convex polygon of `vertices`.
-fn point_in_convex_facet(point: &Point3<f64>, vertices: &[Point3<f64>], normal: &Vector3<f64>) -> bool {
+fn point_in_convex_facet(
+    point: &Point3<f64>,
+    vertices: &[Point3<f64>],
+    normal: &Vector3<f64>,
+) -> bool {
     if vertices.len() < 3 {
         return false;
     }
-    let helper = if normal.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let helper = if normal.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     let e1 = normal.cross(&helper).normalize();
     let e2 = normal.cross(&e1);
     let flat = |p: &Point3<f64>| Vector2::new(p.coords.dot(&e1), p.coords.dot(&e2));
@@ -315,7 +344,10 @@ mod tests {
         assert_eq!(count_runs([false, true, true, false, true]), 2);
         assert_eq!(count_runs([true, true, true]), 1);
         assert_eq!(count_runs([false; 4]), 0);
-        assert_eq!(contacts_within(&[0.0, 0.001, 0.02, 0.004, 0.03, 0.0], 0.005), 3);
+        assert_eq!(
+            contacts_within(&[0.0, 0.001, 0.02, 0.004, 0.03, 0.0], 0.005),
+            3
+        );
     }
 
     #[test]
@@ -342,7 +374,14 @@ mod tests {
             SectionJoints::from_bend(1.0, up, r),
         ];
         // Body along +X, local x pointing down, so bending towards -x arches upwards.
-        let base = crate::model::kinematics::base_frame([0.0, 0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0]);
+        let base = crate::model::kinematics::base_frame([
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+            0.0,
+        ]);
         RobotPose::new(g, &q, base)
     }
 
@@ -358,7 +397,11 @@ mod tests {
         // Lying on its side puts the CoM at ρ above the floor, far below standing up.
         let c = predict_contacts(&arch(), RestRule::C, DEFAULT_TOLERANCE_M)?;
         assert_eq!(c.count, 1, "up = {:?}", c.up);
-        assert!(c.up.y.abs() > 1.0 - 1e-9, "the arch's plane is XZ, so up is ±Y: {:?}", c.up);
+        assert!(
+            c.up.y.abs() > 1.0 - 1e-9,
+            "the arch's plane is XZ, so up is ±Y: {:?}",
+            c.up
+        );
         Ok(())
     }
 

@@ -26,14 +26,20 @@ pub fn create_out_dir(dir: &Path) -> Result<()> {
 
 /// The temporary name `path` is written under before it is renamed.
 pub fn temporary_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     // Keep the extension last: image encoders choose the format from it.
     path.with_file_name(format!(".tmp-{}-{name}", std::process::id()))
 }
 
 /// Writes `path` whole or not at all: `fill` writes into a temporary file in the same
 /// folder, which is synced and renamed over `path` only if everything succeeded.
-pub fn write_atomic(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
+pub fn write_atomic(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<()> {
     let tmp = temporary_path(path);
     let result = (|| {
         let file = std::fs::File::create(&tmp)?;
@@ -80,7 +86,9 @@ mod tests {
         });
         assert!(failed.is_err());
         assert_eq!(std::fs::read(&path).ok(), Some(b"old".to_vec()));
-        let leftovers = std::fs::read_dir(dir.path()).map(|d| d.count()).unwrap_or(0);
+        let leftovers = std::fs::read_dir(dir.path())
+            .map(|d| d.count())
+            .unwrap_or(0);
         assert_eq!(leftovers, 1, "the temporary file is removed");
         Ok(())
     }
