@@ -420,7 +420,7 @@ mod tests {
         let sol = solve_period(
             &g,
             &xi,
-            &[inst.targets.clone()],
+            std::slice::from_ref(&inst.targets),
             &IkOptions::default(),
             &mut |_| (),
         )

@@ -321,7 +321,7 @@ fn point_in_convex_facet(
 pub fn mode(counts: &[usize]) -> Option<usize> {
     let hist = histogram(counts);
     hist.iter()
-        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))
+        .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))
         .map(|(&k, _)| k)
 }
 
