@@ -356,6 +356,7 @@ pub fn solve_period(
 mod tests {
     use super::*;
     use crate::model::gaits::{fit_points, rolling_joints, Gait, RollingParams, SidewindingParams};
+    use crate::model::kinematics;
 
     #[test]
     fn parameter_map_round_trips_and_respects_the_bound() {
@@ -428,12 +429,7 @@ mod tests {
         // MATH.md §8: F = Σl² = 6.2551e-4 at the exact joints.
         assert!(sol.cost <= 6.2551e-4 + 1e-5, "F = {}", sol.cost);
         let exact = rolling_joints(&p, &g, 0.0);
-        let worst = sol
-            .joints
-            .iter()
-            .zip(&exact)
-            .map(|(a, b)| (a.l1 - b.l1).abs().max((a.l2 - b.l2).abs()))
-            .fold(0.0, f64::max);
+        let worst = kinematics::max_joint_difference(&sol.joints, &exact);
         assert!(
             worst < 1e-7,
             "joints differ from the closed form by {worst} m"

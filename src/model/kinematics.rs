@@ -123,6 +123,14 @@ impl SectionJoints {
     }
 }
 
+/// Largest difference of any actuator length change between two joint vectors (m).
+pub fn max_joint_difference(a: &[SectionJoints], b: &[SectionJoints]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p.l1 - q.l1).abs().max((p.l2 - q.l2).abs()))
+        .fold(0.0, f64::max)
+}
+
 /// `C(w) = cos√w`.
 fn c_fn(w: f64) -> f64 {
     if w < SERIES_THRESHOLD {

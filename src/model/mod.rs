@@ -373,12 +373,7 @@ mod tests {
         let g = result.geometry;
         for st in &result.steps {
             let exact = rolling_joints(&p, &g, st.phase);
-            let worst = st
-                .joints
-                .iter()
-                .zip(&exact)
-                .map(|(a, b)| (a.l1 - b.l1).abs().max((a.l2 - b.l2).abs()))
-                .fold(0.0, f64::max);
+            let worst = kinematics::max_joint_difference(&st.joints, &exact);
             assert!(
                 worst < 1e-7,
                 "step {}: {worst} m from the closed form",
