@@ -8,6 +8,7 @@ PACKAGES=(
   pkg-config                         # how the opencv crate finds OpenCV
   libfontconfig1-dev fonts-dejavu-core  # fonts for the plots
   make
+  ffmpeg                             # ffprobe, and checking clips by hand
 )
 
 missing=()

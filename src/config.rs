@@ -340,6 +340,95 @@ pub fn line_of_offset(text: &str, offset: usize) -> usize {
         + 1
 }
 
+/// `floor.toml`: the blocks on the floor and, optionally, the camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FloorLayout {
+    /// Units of every length in the file.
+    pub units: Units,
+    /// What the blocks are.
+    pub blocks: BlockKind,
+    /// The blocks, one `[[block]]` table each.
+    #[serde(rename = "block")]
+    pub block: Vec<BlockSpec>,
+    /// Optional camera settings.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraSpec>,
+}
+
+/// `[blocks]` of `floor.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BlockKind {
+    /// `color` (solid squares of one colour) or `aruco` (printed markers).
+    pub kind: BlockType,
+    /// `color`: the blocks' sRGB colour, `#rrggbb`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub color: Option<String>,
+    /// `aruco`: an OpenCV predefined dictionary, e.g. `DICT_4X4_50`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dictionary: Option<String>,
+    /// Side of every block (for markers: the outer black square).
+    pub size: f64,
+}
+
+/// The kinds of block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BlockType {
+    /// Solid colour squares.
+    Color,
+    /// ArUco markers.
+    Aruco,
+}
+
+/// One `[[block]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BlockSpec {
+    /// Centre on the floor.
+    pub center: [f64; 2],
+    /// `aruco`: the marker id.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<u32>,
+    /// This block's side, if it differs from `blocks.size`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size: Option<f64>,
+    /// Rotation about +Z, counter-clockwise from +X (degrees).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angle_deg: Option<f64>,
+    /// The centre in the image, to seed or override detection.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pixel: Option<[f64; 2]>,
+}
+
+/// `[camera]` of `floor.toml`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// The frame to calibrate on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame: Option<u64>,
+}
+
+impl FloorLayout {
+    /// The layout as TOML text, with a comment header.
+    pub fn to_toml(&self, header: &str) -> Result<String> {
+        let body = toml::to_string(self)
+            .map_err(|e| Error::Model(format!("cannot write floor.toml: {e}")))?;
+        Ok(format!("{header}{body}"))
+    }
+}
+
+impl RobotSpec {
+    /// The robot as TOML text, with a comment header.
+    pub fn to_toml(&self, header: &str) -> Result<String> {
+        let body = toml::to_string(self)
+            .map_err(|e| Error::Model(format!("cannot write robot.toml: {e}")))?;
+        Ok(format!("{header}{body}"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

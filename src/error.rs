@@ -54,6 +54,15 @@ pub enum Error {
         source: std::io::Error,
     },
 
+    /// A video that cannot be opened or decoded.
+    #[error("{path}: {message}", path = path.display())]
+    Video {
+        /// The file.
+        path: PathBuf,
+        /// What failed and what to do.
+        message: String,
+    },
+
     // --- outputs --------------------------------------------------------------------
     /// An output that cannot be written (folder not writable, disk full, ...).
     #[error("cannot write {path}: {message}; choose another --out folder", path = path.display())]
@@ -89,6 +98,7 @@ impl Error {
             | Error::InvalidArgument { .. }
             | Error::InputTable { .. }
             | Error::Read { .. }
+            | Error::Video { .. }
             | Error::Write { .. }
             | Error::NotImplemented(_) => 2,
             Error::Model(_) => 1,

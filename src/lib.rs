@@ -22,9 +22,12 @@
 //! - **Time:** `t = frame / fps`; in the model, the phase `t/T` of one gait period.
 //! - **Robot:** arc length `s` from the base end (ξ = 0, section 1) to the tip (ξ = n).
 
+pub mod calibration;
 pub mod config;
 pub mod error;
 pub mod model;
 pub mod report;
+pub mod synth;
+pub mod video;
 
 pub use error::{Error, Result};

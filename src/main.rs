@@ -9,12 +9,15 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+use srs_track::config::BlockType;
 use srs_track::config::{RobotSpec, BUILTIN_ROBOT_PATH};
 use srs_track::model::gaits::{Gait, RollingParams, SidewindingParams};
 use srs_track::model::ik::IkOptions;
 use srs_track::model::predict::RestRule;
 use srs_track::model::{self, ModelInput, ModelOptions};
 use srs_track::report;
+use srs_track::synth::{self, SynthOptions};
+use srs_track::video::Codec;
 use srs_track::Error;
 
 /// Measure a soft robotic snake's gait from video, and check it against the
@@ -75,23 +78,7 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Render a synthetic trial with exact ground truth.
-    Synth {
-        /// The gait to simulate.
-        #[arg(long, value_enum)]
-        gait: GaitName,
-        /// Gait frequency (Hz).
-        #[arg(long)]
-        freq: Option<f64>,
-        /// Clip length (s).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// Random seed.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Output folder.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Synth(SynthArgs),
     /// The paper's velocity table from many trials.
     Table {
         /// Trial summaries (`summary.json`).
@@ -111,6 +98,87 @@ enum Command {
         #[arg(long)]
         jobs: Option<usize>,
     },
+}
+
+/// `srs-track synth`.
+#[derive(Debug, Args)]
+struct SynthArgs {
+    /// The gait to simulate.
+    #[arg(long, value_enum)]
+    gait: GaitName,
+    /// Gait frequency (Hz); default 1 for sidewinding, 0.5 for helical rolling.
+    #[arg(long)]
+    freq: Option<f64>,
+    /// Clip length (s).
+    #[arg(long, default_value_t = 12.0)]
+    duration: f64,
+    /// Seed of the layout, the noise and the IK starts: the same seed gives the same frames.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Frame width (px, even).
+    #[arg(long, default_value_t = 1280)]
+    width: u32,
+    /// Frame height (px, even).
+    #[arg(long, default_value_t = 720)]
+    height: u32,
+    /// Frame rate (frames/s).
+    #[arg(long, default_value_t = 30.0)]
+    fps: f64,
+    /// Camera tilt from straight down (degrees).
+    #[arg(long, default_value_t = 30.0)]
+    tilt_deg: f64,
+    /// Camera heading about +Z (degrees).
+    #[arg(long, default_value_t = 0.0)]
+    yaw_deg: f64,
+    /// Horizontal field of view (degrees).
+    #[arg(long, default_value_t = 60.0)]
+    fov_deg: f64,
+    /// Camera height above the floor (m); default: as low as sees the whole 3 m × 2 m floor.
+    #[arg(long)]
+    camera_height: Option<f64>,
+    /// Radial lens distortion k1.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    k1: f64,
+    /// Radial lens distortion k2.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    k2: f64,
+    /// Pixel noise σ (8-bit levels).
+    #[arg(long, default_value_t = 2.0)]
+    noise: f64,
+    /// Illumination flicker amplitude (fraction of the light).
+    #[arg(long, default_value_t = 0.02)]
+    flicker: f64,
+    /// Motion blur: instants averaged per frame (1: none).
+    #[arg(long, default_value_t = 1)]
+    blur: usize,
+    /// Slip fraction: 0 no slip, 1 no headway; default 0.78 for sidewinding (the
+    /// paper's speed), 0 for helical rolling.
+    #[arg(long)]
+    slip: Option<f64>,
+    /// Block kind.
+    #[arg(long, value_enum, default_value_t = BlockArg::Color)]
+    blocks: BlockArg,
+    /// Number of blocks.
+    #[arg(long, default_value_t = 10)]
+    block_count: usize,
+    /// Video codec: avc1 (H.264, .mp4), mp4v (.mp4), ffv1 (lossless, .mkv).
+    #[arg(long, value_enum, default_value_t = Codec::Avc1)]
+    codec: Codec,
+    /// The robot (`robot.toml`); default: the paper's robot.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum BlockArg {
+    Color,
+    Aruco,
 }
 
 /// `srs-track model`.
@@ -187,7 +255,7 @@ fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
         Some(Command::Model(args)) => run_model(args),
         Some(Command::Calibrate { .. }) => Err(Error::NotImplemented("srs-track calibrate")),
-        Some(Command::Synth { .. }) => Err(Error::NotImplemented("srs-track synth")),
+        Some(Command::Synth(args)) => run_synth(args),
         Some(Command::Table { .. }) => Err(Error::NotImplemented("srs-track table")),
         Some(Command::Batch { .. }) => Err(Error::NotImplemented("srs-track batch")),
         None => match cli.main.video {
@@ -284,6 +352,59 @@ fn run_model(args: ModelArgs) -> Result<(), Error> {
     report::model::write(&result, &robot, &source, &out)?;
     print!("{}", report::model::stdout_table(&result));
     println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn run_synth(args: SynthArgs) -> Result<(), Error> {
+    let (robot, _) = load_robot(args.robot.as_deref())?;
+    let gait = match args.gait {
+        GaitName::Sidewinding => Gait::Sidewinding(SidewindingParams::default()),
+        GaitName::HelicalRolling => Gait::HelicalRolling(RollingParams::default()),
+    };
+    let mut options = SynthOptions::new(gait);
+    options.freq_hz = args.freq.unwrap_or(options.freq_hz);
+    options.duration_s = args.duration;
+    options.seed = args.seed;
+    options.width = args.width;
+    options.height = args.height;
+    options.fps = args.fps;
+    options.tilt_deg = args.tilt_deg;
+    options.yaw_deg = args.yaw_deg;
+    options.fov_deg = args.fov_deg;
+    options.camera_height_m = args.camera_height;
+    options.distortion = [args.k1, args.k2];
+    options.noise = args.noise;
+    options.flicker = args.flicker;
+    options.blur = args.blur;
+    options.slip = args.slip.unwrap_or(options.slip);
+    options.blocks = match args.blocks {
+        BlockArg::Color => BlockType::Color,
+        BlockArg::Aruco => BlockType::Aruco,
+    };
+    options.block_count = args.block_count;
+    options.codec = args.codec;
+    options.validate()?;
+    let bar = progress_bar(args.quiet);
+    bar.set_message("synth");
+    let truth = synth::run(&robot, &options, &args.out, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let truth = truth?;
+    println!(
+        "{} at {} Hz: {} frames, true vx {:.2} vy {:.2} {u}/s (speed {:.2} {u}/s over {} cycles), contact mode {}",
+        truth.gait,
+        truth.frequency_hz,
+        truth.frames,
+        truth.vx,
+        truth.vy,
+        truth.speed,
+        truth.cycles,
+        truth.contacts_mode.map_or("-".into(), |m| m.to_string()),
+        u = truth.units
+    );
+    println!("wrote {}", args.out.display());
     Ok(())
 }
 

@@ -87,8 +87,14 @@ pub struct BodySamples {
 impl BodySamples {
     /// Samples `pose` every [`SAMPLE_SPACING_M`], both ends included.
     pub fn of(pose: &RobotPose) -> BodySamples {
+        BodySamples::with_spacing(pose, SAMPLE_SPACING_M)
+    }
+
+    /// Samples `pose` about every `spacing` metres of arc length, both ends included.
+    pub fn with_spacing(pose: &RobotPose, spacing: f64) -> BodySamples {
         let length = pose.geometry().total_length();
-        let count = (length / SAMPLE_SPACING_M).round() as usize + 1;
+        let count = (length / spacing).round().max(1.0) as usize + 1;
+        let step = length / (count - 1) as f64;
         let mut samples = BodySamples {
             s: Vec::with_capacity(count),
             centres: Vec::with_capacity(count),
@@ -97,7 +103,7 @@ impl BodySamples {
             radius: pose.geometry().radius,
         };
         for k in 0..count {
-            let s = (k as f64 * SAMPLE_SPACING_M).min(length);
+            let s = (k as f64 * step).min(length);
             let frame = pose.frame_at_arc_length(s);
             samples.s.push(s);
             samples.centres.push(frame * Point3::origin());
@@ -118,6 +124,20 @@ impl BodySamples {
         Point3::from(sum / self.centres.len() as f64)
     }
 
+    /// Unit direction, from the neutral axis, of sample `j`'s lowest skin point along
+    /// `up`, and its skin angle σ in the sample's frame.
+    pub fn lowest_direction(&self, j: usize, up: &Vector3<f64>) -> (Vector3<f64>, f64) {
+        let t = self.tangents[j];
+        let across = up - t * t.dot(up);
+        let (e1, e2) = self.skin_axes[j];
+        let d = if across.norm() < 1e-12 {
+            -e1
+        } else {
+            -across.normalize()
+        };
+        (d, d.dot(&e2).atan2(d.dot(&e1)))
+    }
+
     /// Height of each disc's lowest skin point along `up`.
     pub fn lowest_heights(&self, up: &Vector3<f64>) -> Vec<f64> {
         self.centres
@@ -130,7 +150,8 @@ impl BodySamples {
             .collect()
     }
 
-    fn skin_cloud(&self) -> Vec<[f64; 3]> {
+    /// The skin points of every disc, `DISC_POINTS` per disc in order of s.
+    pub fn skin_cloud(&self) -> Vec<[f64; 3]> {
         let mut cloud = Vec::with_capacity(self.centres.len() * DISC_POINTS);
         // The paper's skin points T(ξ)·Rz(σ)·[ρ, 0, 0]ᵀ, σ = 2πj/36.
         for (c, (e1, e2)) in self.centres.iter().zip(&self.skin_axes) {
@@ -174,35 +195,26 @@ pub struct ContactPrediction {
     pub by_tolerance: Vec<(f64, usize)>,
 }
 
-/// A supporting plane of the hull: inward unit normal and distance from the CoM.
-struct HullFacet {
-    inward: Vector3<f64>,
-    com_height: f64,
-    stable: bool,
+/// A supporting plane of the body's convex hull (a facet), seen from the body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestFacet {
+    /// Inward unit normal: "up" when the body rests on this facet.
+    pub inward: Vector3<f64>,
+    /// Height of the centre of mass above the facet's plane.
+    pub com_height: f64,
+    /// Whether the centre of mass projects inside the facet (the body can rest on it).
+    pub stable: bool,
 }
 
-/// Predicts the contacts of `pose` by `rule` within `tol` (m). Rules A and B read the
-/// pose's world placement, so `pose` must carry the planned base frame.
-pub fn predict_contacts(pose: &RobotPose, rule: RestRule, tol: f64) -> Result<ContactPrediction> {
-    let samples = BodySamples::of(pose);
-    let counts_for = |up: &Vector3<f64>| {
-        let heights = samples.lowest_heights(up);
-        let by_tolerance = REPORTED_TOLERANCES_M
-            .iter()
-            .map(|&t| (t, contacts_within(&heights, t)))
-            .collect();
-        (contacts_within(&heights, tol), by_tolerance)
-    };
-    if rule == RestRule::A {
-        let up = Vector3::z();
-        let (count, by_tolerance) = counts_for(&up);
-        return Ok(ContactPrediction {
-            count,
-            up,
-            by_tolerance,
-        });
+impl RestFacet {
+    /// Offset of the facet's plane along `inward`: points on it have `inward·p = offset`.
+    pub fn plane_offset(&self, com: &Point3<f64>) -> f64 {
+        self.inward.dot(&com.coords) - self.com_height
     }
+}
 
+/// The facets of the convex hull of the body's skin (36 points per disc).
+pub fn hull_facets(samples: &BodySamples) -> Result<Vec<RestFacet>> {
     let com = samples.centre_of_mass();
     let cloud = samples.skin_cloud();
     let qh = qhull::Qh::builder()
@@ -226,12 +238,44 @@ pub fn predict_contacts(pose: &RobotPose, rule: RestRule, tol: f64) -> Result<Co
             })
             .unwrap_or_default();
         let foot = com + outward * com_height;
-        facets.push(HullFacet {
+        facets.push(RestFacet {
             inward: -outward,
             com_height,
             stable: point_in_convex_facet(&foot, &vertices, &outward),
         });
     }
+    Ok(facets)
+}
+
+/// The facet nearest the centre of mass (rule C): the resting pose of lowest energy.
+pub fn lowest_energy_facet(facets: &[RestFacet]) -> Option<&RestFacet> {
+    facets
+        .iter()
+        .min_by(|a, b| a.com_height.total_cmp(&b.com_height))
+}
+
+/// Predicts the contacts of `pose` by `rule` within `tol` (m). Rules A and B read the
+/// pose's world placement, so `pose` must carry the planned base frame.
+pub fn predict_contacts(pose: &RobotPose, rule: RestRule, tol: f64) -> Result<ContactPrediction> {
+    let samples = BodySamples::of(pose);
+    let counts_for = |up: &Vector3<f64>| {
+        let heights = samples.lowest_heights(up);
+        let by_tolerance = REPORTED_TOLERANCES_M
+            .iter()
+            .map(|&t| (t, contacts_within(&heights, t)))
+            .collect();
+        (contacts_within(&heights, tol), by_tolerance)
+    };
+    if rule == RestRule::A {
+        let up = Vector3::z();
+        let (count, by_tolerance) = counts_for(&up);
+        return Ok(ContactPrediction {
+            count,
+            up,
+            by_tolerance,
+        });
+    }
+    let facets = hull_facets(&samples)?;
     let chosen = match rule {
         RestRule::B => facets
             .iter()
@@ -254,8 +298,9 @@ pub fn predict_contacts(pose: &RobotPose, rule: RestRule, tol: f64) -> Result<Co
 
     // Rule D: distinct skin points on the chosen plane (hull vertices, and the points
     // Qhull merges away along straight, coplanar stretches), clustered along s.
-    let plane_offset = chosen.inward.dot(&com.coords) - chosen.com_height;
-    let mut on_plane: Vec<f64> = cloud
+    let plane_offset = chosen.plane_offset(&samples.centre_of_mass());
+    let mut on_plane: Vec<f64> = samples
+        .skin_cloud()
         .iter()
         .enumerate()
         .filter_map(|(index, p)| {
