@@ -65,6 +65,7 @@ struct MainArgs {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// The gait model alone: IK, jointspace trajectories, predicted contacts.
+    #[command(allow_negative_numbers = true)]
     Model(ModelArgs),
     /// Calibration alone, with its pictures and errors.
     Calibrate {
@@ -78,6 +79,7 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Render a synthetic trial with exact ground truth.
+    #[command(allow_negative_numbers = true)]
     Synth(SynthArgs),
     /// The paper's velocity table from many trials.
     Table {
@@ -137,10 +139,10 @@ struct SynthArgs {
     #[arg(long)]
     camera_height: Option<f64>,
     /// Radial lens distortion k1.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0)]
     k1: f64,
     /// Radial lens distortion k2.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0.0)]
     k2: f64,
     /// Pixel noise σ (8-bit levels).
     #[arg(long, default_value_t = 2.0)]
@@ -241,7 +243,18 @@ struct ModelArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            // --help and --version.
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            eprintln!("{}", one_line(&e.render().to_string()));
+            return ExitCode::from(2);
+        }
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -249,6 +262,22 @@ fn main() -> ExitCode {
             ExitCode::from(e.exit_code() as u8)
         }
     }
+}
+
+/// A clap error on one `error:` line: everything clap says before its usage line.
+fn one_line(rendered: &str) -> String {
+    let said: Vec<&str> = rendered
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .filter(|l| !l.is_empty())
+        .collect();
+    let line = if said.is_empty() {
+        "error: invalid arguments".to_string()
+    } else {
+        said.join(" ")
+    };
+    format!("{line}; see `srs-track --help`")
 }
 
 fn run(cli: Cli) -> Result<(), Error> {

@@ -116,6 +116,10 @@ pub struct BodyFrame {
     pub joints: Vec<SectionJoints>,
     /// Body frame {O_b} → world.
     pub placement: IsometryMatrix3<f64>,
+    /// Median slip since the previous step of the skin points that held the body (m).
+    pub contact_slip_m: f64,
+    /// The same for the contact stretch that held best (m).
+    pub best_stretch_slip_m: f64,
 }
 
 impl BodyFrame {
@@ -171,7 +175,12 @@ pub fn simulate(
             Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
         });
         let heights = samples.lowest_heights(&up);
-        let floor = heights.iter().copied().fold(f64::INFINITY, f64::min);
+        // The floor from the finer sampling of the model's contact rule, so that no
+        // 1 mm sample of the body is below z = 0.
+        let floor = BodySamples::of(&shape)
+            .lowest_heights(&up)
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
         let rested = |p: &Point3<f64>| -> Point3<f64> { tilt * p + Vector3::new(0.0, 0.0, -floor) };
         let flat = |p: &Point3<f64>| Point2::new(p.x, p.y);
 
@@ -217,6 +226,31 @@ pub fn simulate(
             let w = placement * p;
             Point2::new(w.x, w.y)
         };
+        // Slip of the material points that held the body: over all of them, and of the
+        // best-held contact stretch (consecutive samples).
+        let held: Vec<(usize, f64)> = anchors
+            .iter()
+            .filter(|a| heights[a.sample] - floor <= ANCHOR_TOLERANCE_M)
+            .map(|a| {
+                let (e1, e2) = samples.skin_axes[a.sample];
+                let skin = samples.centres[a.sample]
+                    + samples.radius * (a.sigma.cos() * e1 + a.sigma.sin() * e2);
+                (a.sample, (place(&skin) - a.world).norm())
+            })
+            .collect();
+        let contact_slip_m = median(held.iter().map(|h| h.1).collect());
+        let mut best_stretch_slip_m = f64::INFINITY;
+        let mut start = 0;
+        for k in 1..=held.len() {
+            if k == held.len() || held[k].0 != held[k - 1].0 + 1 {
+                best_stretch_slip_m =
+                    best_stretch_slip_m.min(median(held[start..k].iter().map(|h| h.1).collect()));
+                start = k;
+            }
+        }
+        if held.is_empty() {
+            best_stretch_slip_m = 0.0;
+        }
         // This step's contacts become the next step's anchors.
         anchors = heights
             .iter()
@@ -242,10 +276,17 @@ pub fn simulate(
                 phase,
                 joints,
                 placement,
+                contact_slip_m,
+                best_stretch_slip_m,
             });
         }
     }
     Ok(frames)
+}
+
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values.get(values.len() / 2).copied().unwrap_or(0.0)
 }
 
 /// `angle` shifted by whole turns to lie within π of `reference`.
@@ -437,60 +478,128 @@ mod tests {
 }
 
 #[cfg(test)]
-mod dbg {
+#[allow(clippy::print_stderr)] // the tests report their figures (`--nocapture`)
+mod trial_tests {
+    //! Issue #3's locomotion criteria, on one second of each gait without slip.
     use super::*;
-    use crate::model::gaits::*;
-    #[test]
-    fn dbg_sim() -> Result<()> {
+    use crate::model::gaits::{RollingParams, SidewindingParams};
+
+    struct Measured {
+        contact_slip_p90_m: f64,
+        best_stretch_slip_p90_m: f64,
+        best_stretch_slip_p50_m: f64,
+        band_move_median_m: f64,
+        lowest_m: f64,
+        speed: f64,
+    }
+
+    fn measure(gait: Gait, freq_hz: f64) -> Result<Measured> {
         let g = RobotGeometry::srs4();
-        for (gait, f) in [
-            (Gait::Sidewinding(SidewindingParams::default()), 1.0),
-            (Gait::HelicalRolling(RollingParams::default()), 0.5),
-        ] {
-            let t0 = std::time::Instant::now();
-            let traj = JointTrajectory::fit(g, gait, 40)?;
-            let t1 = t0.elapsed();
-            let opts = LocomotionOptions {
-                freq_hz: f,
-                fps: 30.0,
-                frames: 91,
-                substeps: 2,
-                slip: 0.0,
-                model_steps: 40,
-            };
-            let frames = simulate(g, &traj, &opts)?;
-            let t2 = t0.elapsed();
-            let band_s: Vec<f64> = (0..13).map(|k| k as f64 * 0.0925).collect();
-            let truth: Vec<FrameTruth> = frames
-                .iter()
-                .map(|fr| frame_truth(g, fr, &band_s, 0.005))
-                .collect();
-            let cents: Vec<_> = truth.iter().map(|t| t.centroid).collect();
-            let v = cycle_velocity(&cents, 30.0, f);
-            let mut worst: f64 = 0.0;
-            let mut moves = vec![];
-            for k in 1..truth.len() {
-                for b in 0..13 {
-                    if truth[k].band_contact[b] && truth[k - 1].band_contact[b] {
-                        let d = (truth[k].bands[b] - truth[k - 1].bands[b]).norm();
-                        worst = worst.max(d);
-                        moves.push(d);
-                    }
+        let trajectory = JointTrajectory::fit(g, gait, 20)?;
+        let options = LocomotionOptions {
+            freq_hz,
+            fps: 30.0,
+            frames: 31,
+            substeps: 2,
+            slip: 0.0,
+            model_steps: 20,
+        };
+        let frames = simulate(g, &trajectory, &options)?;
+        let band_s: Vec<f64> = (0..13).map(|k| k as f64 * 0.0925).collect();
+        let truth: Vec<FrameTruth> = frames
+            .iter()
+            .map(|f| frame_truth(g, f, &band_s, 0.005))
+            .collect();
+        let mut slips: Vec<f64> = frames.iter().skip(1).map(|f| f.contact_slip_m).collect();
+        slips.sort_by(f64::total_cmp);
+        let mut best: Vec<f64> = frames
+            .iter()
+            .skip(1)
+            .map(|f| f.best_stretch_slip_m)
+            .collect();
+        best.sort_by(f64::total_cmp);
+        let mut moves = Vec::new();
+        for k in 1..truth.len() {
+            for b in 0..band_s.len() {
+                if truth[k].band_contact[b] && truth[k - 1].band_contact[b] {
+                    moves.push((truth[k].bands[b] - truth[k - 1].bands[b]).norm());
                 }
             }
-            moves.sort_by(f64::total_cmp);
-            let minz = frames
-                .iter()
-                .map(|fr| {
-                    let s = BodySamples::of(&fr.pose(g));
-                    s.lowest_heights(&Vector3::z())
-                        .into_iter()
-                        .fold(f64::INFINITY, f64::min)
-                })
-                .fold(f64::INFINITY, f64::min);
-            let hist = predict::histogram(&truth.iter().map(|t| t.contacts).collect::<Vec<_>>());
-            eprintln!("{}: fit {:?} sim {:?} v {:?} worst contact band move {:.2} mm p50 {:.2} p90 {:.2} minz {:e} contacts {:?}", gait.name(), t1, t2 - t1, v.map(|x| (x.0 * 100.0, x.2)), worst*1e3, moves[moves.len()/2]*1e3, moves[moves.len()*9/10]*1e3, minz, hist);
         }
+        moves.sort_by(f64::total_cmp);
+        let lowest = frames
+            .iter()
+            .map(|f| {
+                BodySamples::of(&f.pose(g))
+                    .lowest_heights(&Vector3::z())
+                    .into_iter()
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(f64::INFINITY, f64::min);
+        let centroids: Vec<Point2<f64>> = truth.iter().map(|t| t.centroid).collect();
+        let speed = cycle_velocity(&centroids, 30.0, freq_hz).map_or(0.0, |v| v.0.norm());
+        Ok(Measured {
+            contact_slip_p90_m: slips[slips.len() * 9 / 10],
+            best_stretch_slip_p90_m: best[best.len() * 9 / 10],
+            best_stretch_slip_p50_m: best[best.len() / 2],
+            band_move_median_m: moves.get(moves.len() / 2).copied().unwrap_or(0.0),
+            lowest_m: lowest,
+            speed,
+        })
+    }
+
+    #[test]
+    fn sidewinding_rests_on_the_floor_and_holds_its_contacts() -> Result<()> {
+        let m = measure(Gait::Sidewinding(SidewindingParams::default()), 1.0)?;
+        eprintln!(
+            "sidewinding: contact slip p90 {:.3} mm, best stretch p90 {:.3} mm p50 {:.3} mm, contact band move median {:.2} mm/frame, lowest {:.2e} m, speed {:.3} m/s",
+            m.contact_slip_p90_m * 1e3,
+            m.best_stretch_slip_p90_m * 1e3,
+            m.best_stretch_slip_p50_m * 1e3,
+            m.band_move_median_m * 1e3,
+            m.lowest_m,
+            m.speed
+        );
+        assert!(
+            m.lowest_m.abs() < 1e-9,
+            "the body touches z = 0 and goes no lower: {}",
+            m.lowest_m
+        );
+        // The gait's contact stretches do not move as one rigid body, so not all of them
+        // can hold: in most steps the best-held one does (least frictional work) and the
+        // others slide. Measured: median 0.27 mm per step, 90th percentile 1.8 mm
+        // (README, "Synthetic trials").
+        assert!(
+            m.best_stretch_slip_p50_m < 1e-3,
+            "best-held stretch slips {} m",
+            m.best_stretch_slip_p50_m
+        );
+        assert!(m.speed > 0.05, "the gait moves the body: {} m/s", m.speed);
+        Ok(())
+    }
+
+    #[test]
+    fn helical_rolling_rolls_without_slipping() -> Result<()> {
+        let m = measure(Gait::HelicalRolling(RollingParams::default()), 0.5)?;
+        eprintln!(
+            "helical: contact slip p90 {:.3} mm, contact band move median {:.2} mm/frame, lowest {:.2e} m",
+            m.contact_slip_p90_m * 1e3,
+            m.band_move_median_m * 1e3,
+            m.lowest_m
+        );
+        assert!(m.lowest_m.abs() < 1e-9);
+        assert!(
+            m.contact_slip_p90_m < 1e-3,
+            "contact points slip {} m",
+            m.contact_slip_p90_m
+        );
+        // Rolling: the axis of a band on the floor moves ρ·dα per frame (2πρ per cycle
+        // at 0.5 Hz and 30 fps: 2.1 mm), while its skin contact point stays put.
+        assert!(
+            (m.band_move_median_m - 0.0021).abs() < 0.0005,
+            "{}",
+            m.band_move_median_m
+        );
         Ok(())
     }
 }

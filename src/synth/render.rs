@@ -480,3 +480,217 @@ fn lattice_hash(x: i64, y: i64, seed: u64) -> f64 {
     h ^= h >> 33;
     (h >> 11) as f64 / (1u64 << 53) as f64
 }
+
+#[cfg(test)]
+#[allow(clippy::print_stderr)] // the tests report their figures (`--nocapture`)
+mod tests {
+    //! The renderer against its own camera: projected truth lands on what is drawn.
+    use super::*;
+    use crate::model::kinematics::{base_frame, RobotGeometry, SectionJoints};
+    use crate::synth::camera::CameraPlacement;
+
+    fn camera() -> Camera {
+        let placement = CameraPlacement {
+            tilt: 30f64.to_radians(),
+            yaw: 0.2,
+            fov_horizontal: 50f64.to_radians(),
+            target: Point3::origin(),
+            distance: 2.0,
+        };
+        Camera::new(640, 360, &placement, [-0.05, 0.01, 0.0, 0.0, 0.0])
+    }
+
+    fn clean(seed: u64) -> SensorOptions {
+        SensorOptions {
+            noise_sigma: 0.0,
+            flicker: 0.0,
+            blur_samples: 1,
+            carpet_contrast: 0.0,
+            vignetting: 0.0,
+            seed,
+        }
+    }
+
+    fn blocks() -> Vec<BlockShape> {
+        [
+            (-0.5, 0.3, 0.2),
+            (0.45, -0.25, 0.9),
+            (0.1, 0.5, 0.0),
+            (-0.3, -0.4, 1.3),
+        ]
+        .iter()
+        .map(|&(x, y, a)| BlockShape {
+            centre: Point2::new(x, y),
+            size: 0.1,
+            angle: a,
+            look: BlockLook::Solid([30, 75, 210]),
+        })
+        .collect()
+    }
+
+    fn bands() -> RobotLook {
+        RobotLook {
+            bands: (0..13)
+                .map(|k| {
+                    (
+                        k as f64 * 0.0925 - 0.01,
+                        k as f64 * 0.0925 + 0.01,
+                        [242, 194, 0],
+                    )
+                })
+                .collect(),
+        }
+    }
+
+    fn lying_robot() -> RobotPose {
+        // Straight, along +X, resting on the floor (axis at z = ρ).
+        let g = RobotGeometry::srs4();
+        RobotPose::new(
+            g,
+            &[SectionJoints::default(); 4],
+            base_frame([-0.55, 0.05, g.radius, 0.0, std::f64::consts::FRAC_PI_2, 0.0]),
+        )
+    }
+
+    /// Centroid of `weight(pixel)` over a window.
+    fn centroid(
+        width: usize,
+        window: (usize, usize, usize, usize),
+        weight: impl Fn(usize) -> f64,
+    ) -> Point2<f64> {
+        let (x0, y0, x1, y1) = window;
+        let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let w = weight((y * width + x) * 3).max(0.0);
+                sx += w * x as f64;
+                sy += w * y as f64;
+                sw += w;
+            }
+        }
+        Point2::new(sx / sw, sy / sw)
+    }
+
+    fn polygon_centroid(p: &[Point2<f64>]) -> Point2<f64> {
+        let (mut a, mut cx, mut cy) = (0.0, 0.0, 0.0);
+        for i in 0..p.len() {
+            let (q, r) = (p[i], p[(i + 1) % p.len()]);
+            let cross = q.x * r.y - r.x * q.y;
+            a += cross;
+            cx += (q.x + r.x) * cross;
+            cy += (q.y + r.y) * cross;
+        }
+        Point2::new(cx / (3.0 * a), cy / (3.0 * a))
+    }
+
+    #[test]
+    fn blocks_land_where_the_camera_projects_them() {
+        let cam = camera();
+        let renderer = Renderer::new(cam.clone(), &blocks(), bands(), clean(1));
+        let img = renderer.render(&[], 0);
+        let carpet = CARPET;
+        let block = [30.0, 75.0, 210.0];
+        let diff: Vec<f64> = (0..3).map(|c| block[c] - carpet[c]).collect();
+        let norm2: f64 = diff.iter().map(|d| d * d).sum();
+        let mut worst: f64 = 0.0;
+        for b in blocks() {
+            let corners: Vec<Point2<f64>> = b
+                .corners()
+                .iter()
+                .map(|c| cam.project(&Point3::new(c.x, c.y, 0.0)).expect("visible"))
+                .collect();
+            let expected = polygon_centroid(&corners);
+            let x0 = corners
+                .iter()
+                .map(|c| c.x)
+                .fold(f64::INFINITY, f64::min)
+                .floor() as usize
+                - 2;
+            let x1 = corners
+                .iter()
+                .map(|c| c.x)
+                .fold(f64::NEG_INFINITY, f64::max)
+                .ceil() as usize
+                + 2;
+            let y0 = corners
+                .iter()
+                .map(|c| c.y)
+                .fold(f64::INFINITY, f64::min)
+                .floor() as usize
+                - 2;
+            let y1 = corners
+                .iter()
+                .map(|c| c.y)
+                .fold(f64::NEG_INFINITY, f64::max)
+                .ceil() as usize
+                + 2;
+            let got = centroid(640, (x0, y0, x1, y1), |k| {
+                // BGR bytes → coverage of the block colour over the carpet.
+                let rgb = [img[k + 2] as f64, img[k + 1] as f64, img[k] as f64];
+                (0..3).map(|c| (rgb[c] - carpet[c]) * diff[c]).sum::<f64>() / norm2
+            });
+            worst = worst.max((got - expected).norm());
+        }
+        // Distortion bends the edges slightly, so the drawn area's centroid is not
+        // exactly the straight quad's: a few hundredths of a pixel here.
+        eprintln!("block centroid vs projected quad: {worst:.3} px");
+        assert!(worst < 0.1, "block centres off by {worst} px");
+    }
+
+    #[test]
+    fn bands_land_on_the_projected_body() {
+        let cam = camera();
+        let pose = lying_robot();
+        let with = Renderer::new(cam.clone(), &[], bands(), clean(1))
+            .render(std::slice::from_ref(&pose), 0);
+        let mut worst: f64 = 0.0;
+        for k in [1usize, 6, 11] {
+            let mut look = bands();
+            look.bands.remove(k);
+            let without = Renderer::new(cam.clone(), &[], look, clean(1))
+                .render(std::slice::from_ref(&pose), 0);
+            let s = k as f64 * 0.0925;
+            let axis = pose.frame_at_arc_length(s) * Point3::origin();
+            let expected = cam.project(&axis).expect("visible");
+            let (cx, cy) = (expected.x as usize, expected.y as usize);
+            let got = centroid(640, (cx - 15, cy - 15, cx + 15, cy + 15), |i| {
+                (0..3)
+                    .map(|c| (with[i + c] as f64 - without[i + c] as f64).abs())
+                    .sum()
+            });
+            worst = worst.max((got - expected).norm());
+        }
+        // The camera sees the near half of the tube, so a band's drawn centre sits
+        // above its axis point by up to the projected radius (about 5 px here).
+        let rho_px = cam.k[(0, 0)] * 0.02 / 2.0;
+        assert!(
+            worst < rho_px,
+            "band centres {worst} px from their axis points (radius {rho_px} px)"
+        );
+        eprintln!(
+            "band centroid vs projected axis point: {worst:.2} px (tube radius {rho_px:.1} px)"
+        );
+    }
+
+    #[test]
+    fn same_seed_same_frame_other_seed_other_noise() {
+        let cam = camera();
+        let noisy = |seed| SensorOptions {
+            noise_sigma: 2.0,
+            flicker: 0.02,
+            ..clean(seed)
+        };
+        let pose = lying_robot();
+        let a = Renderer::new(cam.clone(), &blocks(), bands(), noisy(7));
+        let b = Renderer::new(cam.clone(), &blocks(), bands(), noisy(7));
+        let c = Renderer::new(cam, &blocks(), bands(), noisy(8));
+        let frame_a = a.render(std::slice::from_ref(&pose), 3);
+        assert_eq!(frame_a, b.render(std::slice::from_ref(&pose), 3));
+        assert_ne!(frame_a, c.render(std::slice::from_ref(&pose), 3));
+        assert_ne!(
+            frame_a,
+            a.render(std::slice::from_ref(&pose), 4),
+            "each frame has its own noise"
+        );
+    }
+}
