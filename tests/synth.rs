@@ -147,6 +147,65 @@ fn aruco_floor_and_lossless_codec() -> TestResult {
     Ok(())
 }
 
+/// Every decoded frame of a lossless clip.
+fn decoded(path: &Path) -> Result<Vec<Vec<u8>>, Box<dyn std::error::Error>> {
+    let mut source = FrameSource::open(path)?;
+    let mut frames = Vec::new();
+    while let Some(frame) = source.next_frame()? {
+        frames.push(frame.bgr);
+    }
+    Ok(frames)
+}
+
+#[test]
+fn same_seed_same_trial_other_seed_other_noise() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let run = |name: &str, seed: &str| {
+        srs_track()
+            .args([
+                "synth",
+                "--gait",
+                "helical-rolling",
+                "--duration",
+                "2.1",
+                "--fps",
+                "10",
+                "--codec",
+                "ffv1",
+            ])
+            .args([
+                "--width", "160", "--height", "90", "--quiet", "--seed", seed, "--out",
+            ])
+            .arg(dir.path().join(name))
+            .assert()
+            .success();
+    };
+    run("a", "5");
+    run("b", "5");
+    run("c", "6");
+    let read = |name: &str, file: &str| std::fs::read(dir.path().join(name).join(file));
+    assert_eq!(read("a", "truth.csv")?, read("b", "truth.csv")?);
+    assert_eq!(read("a", "floor.toml")?, read("b", "floor.toml")?);
+    let a = decoded(&dir.path().join("a/video.mkv"))?;
+    assert_eq!(
+        a,
+        decoded(&dir.path().join("b/video.mkv"))?,
+        "same seed, same pixels"
+    );
+    let c = decoded(&dir.path().join("c/video.mkv"))?;
+    assert_eq!(a.len(), c.len());
+    assert!(
+        a.iter().zip(&c).all(|(x, y)| x != y),
+        "another seed gives other noise in every frame"
+    );
+    assert_ne!(
+        read("a", "floor.toml")?,
+        read("c", "floor.toml")?,
+        "and another layout"
+    );
+    Ok(())
+}
+
 #[test]
 fn bad_arguments_exit_2_with_one_error_line() {
     let cases: [&[&str]; 6] = [

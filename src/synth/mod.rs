@@ -164,10 +164,15 @@ impl SynthOptions {
                 format!("must be in (0, 1000] frames/s, got {}", self.fps),
             );
         }
-        if (self.duration_s * self.fps).round() < 2.0 {
+        if ((self.frames() as f64 - 1.0) / self.fps) * self.freq_hz < 1.0 - 1e-9 {
             return bad(
                 "--duration",
-                "gives fewer than 2 frames at this --fps".into(),
+                format!(
+                    "must hold at least one gait cycle ({:.2} s at {} Hz) for the true velocity; got {} s",
+                    1.0 / self.freq_hz + 1.0 / self.fps,
+                    self.freq_hz,
+                    self.duration_s
+                ),
             );
         }
         if !(16..=7680).contains(&self.width)
