@@ -2,33 +2,15 @@
 //! reproduces MATH.md's reference values through `--joints`, and refuses bad input
 //! with exit status 2 and one `error:` line.
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use assert_cmd::Command;
+use std::path::Path;
+
+use common::{assert_one_error_line, failure, repo_path, srs_track, TestResult};
 use serde_json::Value;
-
-type TestResult = Result<(), Box<dyn std::error::Error>>;
-
-fn srs_track() -> Command {
-    Command::cargo_bin("srs-track").expect("the srs-track binary is built")
-}
 
 fn read_json(path: &Path) -> Result<Value, Box<dyn std::error::Error>> {
     Ok(serde_json::from_str(&std::fs::read_to_string(path)?)?)
-}
-
-/// Runs a command that must fail; returns (exit code, stderr).
-fn failure(cmd: &mut Command) -> (i32, String) {
-    let output = cmd.output().expect("the command runs");
-    assert!(!output.status.success(), "expected a failure");
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
-    (output.status.code().unwrap_or(-1), stderr)
-}
-
-fn assert_one_error_line(stderr: &str) {
-    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "one line on stderr, got {stderr:?}");
-    assert!(lines[0].starts_with("error: "), "{stderr:?}");
 }
 
 /// One `shape.csv` row: step, point, [x, y, z].
@@ -351,8 +333,4 @@ fn out_folder_never_overwrites_the_input() -> TestResult {
         "the input is untouched"
     );
     Ok(())
-}
-
-fn repo_path(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }

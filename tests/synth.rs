@@ -1,21 +1,13 @@
 //! `srs-track synth` end to end, and the bundled sample clips.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::process::Command as Process;
 
-use assert_cmd::Command;
+use common::{assert_one_error_line, repo_path, srs_track, TestResult};
 use serde_json::Value;
 use srs_track::video::FrameSource;
-
-type TestResult = Result<(), Box<dyn std::error::Error>>;
-
-fn srs_track() -> Command {
-    Command::cargo_bin("srs-track").expect("the srs-track binary is built")
-}
-
-fn repo_path(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
-}
 
 fn frames_in(path: &Path) -> Result<(usize, u32, u32), Box<dyn std::error::Error>> {
     let mut source = FrameSource::open(path)?;
@@ -227,11 +219,7 @@ fn bad_arguments_exit_2_with_one_error_line() {
             .expect("runs");
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert_eq!(output.status.code(), Some(2), "{args:?}: {stderr}");
-        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-        assert!(
-            lines.len() == 1 && lines[0].starts_with("error:"),
-            "{args:?}: {stderr}"
-        );
+        assert_one_error_line(&stderr);
         assert!(
             !dir.path().join("out").exists(),
             "{args:?}: nothing written"

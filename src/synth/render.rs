@@ -252,33 +252,16 @@ impl Renderer {
             if area.abs() < 1e-12 {
                 continue;
             }
-            let min_x = p
-                .iter()
-                .map(|q| q.x)
-                .fold(f64::INFINITY, f64::min)
-                .floor()
-                .max(0.0) as usize;
-            let max_x = p
-                .iter()
-                .map(|q| q.x)
-                .fold(f64::NEG_INFINITY, f64::max)
-                .ceil()
-                .min(sw as f64 - 1.0);
-            let min_y = p
-                .iter()
-                .map(|q| q.y)
-                .fold(f64::INFINITY, f64::min)
-                .floor()
-                .max(0.0) as usize;
-            let max_y = p
-                .iter()
-                .map(|q| q.y)
-                .fold(f64::NEG_INFINITY, f64::max)
-                .ceil()
-                .min(sh as f64 - 1.0);
-            if max_x < 0.0 || max_y < 0.0 {
+            let (lo, hi) = bounds(&p);
+            if hi.x < 0.0 || hi.y < 0.0 {
                 continue;
             }
+            let (min_x, min_y) = (
+                lo.x.floor().max(0.0) as usize,
+                lo.y.floor().max(0.0) as usize,
+            );
+            let max_x = hi.x.ceil().min(sw as f64 - 1.0);
+            let max_y = hi.y.ceil().min(sh as f64 - 1.0);
             for y in min_y..=max_y as usize {
                 for x in min_x..=max_x as usize {
                     let q = Point2::new(x as f64, y as f64);
@@ -443,6 +426,22 @@ impl Triangle {
     }
 }
 
+/// Corner-wise minimum and maximum of some points.
+fn bounds(points: &[Point2<f64>]) -> (Point2<f64>, Point2<f64>) {
+    points.iter().fold(
+        (
+            Point2::new(f64::INFINITY, f64::INFINITY),
+            Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+        ),
+        |(lo, hi), q| {
+            (
+                Point2::new(lo.x.min(q.x), lo.y.min(q.y)),
+                Point2::new(hi.x.max(q.x), hi.y.max(q.y)),
+            )
+        },
+    )
+}
+
 fn edge(a: &Point2<f64>, b: &Point2<f64>, c: &Point2<f64>) -> f64 {
     (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x)
 }
@@ -600,31 +599,14 @@ mod tests {
                 .map(|c| cam.project(&Point3::new(c.x, c.y, 0.0)).expect("visible"))
                 .collect();
             let expected = polygon_centroid(&corners);
-            let x0 = corners
-                .iter()
-                .map(|c| c.x)
-                .fold(f64::INFINITY, f64::min)
-                .floor() as usize
-                - 2;
-            let x1 = corners
-                .iter()
-                .map(|c| c.x)
-                .fold(f64::NEG_INFINITY, f64::max)
-                .ceil() as usize
-                + 2;
-            let y0 = corners
-                .iter()
-                .map(|c| c.y)
-                .fold(f64::INFINITY, f64::min)
-                .floor() as usize
-                - 2;
-            let y1 = corners
-                .iter()
-                .map(|c| c.y)
-                .fold(f64::NEG_INFINITY, f64::max)
-                .ceil() as usize
-                + 2;
-            let got = centroid(640, (x0, y0, x1, y1), |k| {
+            let (lo, hi) = bounds(&corners);
+            let window = (
+                lo.x.floor() as usize - 2,
+                lo.y.floor() as usize - 2,
+                hi.x.ceil() as usize + 2,
+                hi.y.ceil() as usize + 2,
+            );
+            let got = centroid(640, window, |k| {
                 // BGR bytes → coverage of the block colour over the carpet.
                 let rgb = [img[k + 2] as f64, img[k + 1] as f64, img[k] as f64];
                 (0..3).map(|c| (rgb[c] - carpet[c]) * diff[c]).sum::<f64>() / norm2
