@@ -222,6 +222,9 @@ impl RobotSpec {
     }
 }
 
+/// Fewest blocks a floor layout may have.
+pub const MIN_BLOCKS: usize = 4;
+
 /// More sections than any snake robot we know of; guards against typos like 40.
 const MAX_SECTIONS: usize = 32;
 
@@ -403,15 +406,183 @@ pub struct BlockSpec {
 }
 
 /// `[camera]` of `floor.toml`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
     /// The frame to calibrate on.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frame: Option<u64>,
+    /// Focal length in pixels (square pixels); estimated from the blocks if left out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub focal_px: Option<f64>,
+    /// Principal point `[cx, cy]` in pixels; default the image centre.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub principal_point: Option<[f64; 2]>,
+    /// Lens distortion `[k1, k2, p1, p2, k3]` (OpenCV's order; 4 or 5 values).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distortion: Option<Vec<f64>>,
 }
 
 impl FloorLayout {
+    /// Reads and validates a `floor.toml`.
+    pub fn load(path: &Path) -> Result<FloorLayout> {
+        let text = read_text(path)?;
+        FloorLayout::from_toml(&text, path)
+    }
+
+    /// Parses and validates `floor.toml` text; `path` is only used in error messages.
+    pub fn from_toml(text: &str, path: &Path) -> Result<FloorLayout> {
+        let layout: FloorLayout = parse_toml(text, path)?;
+        layout
+            .validate()
+            .map_err(|(field, message)| field_error(text, path, &field, message))?;
+        Ok(layout)
+    }
+
+    /// Side of block `i` (its own, or the common one).
+    pub fn block_size(&self, i: usize) -> f64 {
+        self.block[i].size.unwrap_or(self.blocks.size)
+    }
+
+    /// Checks every field; on failure returns the field's dotted path and the reason.
+    fn validate(&self) -> std::result::Result<(), (String, String)> {
+        let fail = |field: String, message: String| Err((field, message));
+        positive("blocks.size", self.blocks.size)?;
+        match self.blocks.kind {
+            BlockType::Color => match &self.blocks.color {
+                None => {
+                    return fail(
+                        "blocks.color".into(),
+                        "kind = \"color\" needs the blocks' colour, e.g. \"#1e4bd2\"".into(),
+                    )
+                }
+                Some(c) if Rgb::parse(c).is_none() => {
+                    return fail(
+                        "blocks.color".into(),
+                        format!("`{c}` is not a #rrggbb colour"),
+                    )
+                }
+                Some(_) => {}
+            },
+            BlockType::Aruco => match &self.blocks.dictionary {
+                None => {
+                    return fail(
+                        "blocks.dictionary".into(),
+                        "kind = \"aruco\" needs an OpenCV dictionary, e.g. \"DICT_4X4_50\"".into(),
+                    )
+                }
+                Some(d)
+                    if !crate::calibration::aruco::DICTIONARIES
+                        .iter()
+                        .any(|(n, _)| n == d) =>
+                {
+                    return fail(
+                        "blocks.dictionary".into(),
+                        format!("unknown ArUco dictionary `{d}`"),
+                    )
+                }
+                Some(_) => {}
+            },
+        }
+        if self.block.len() < MIN_BLOCKS {
+            return fail(
+                "block".into(),
+                format!(
+                    "needs at least {MIN_BLOCKS} blocks (4 corners each) to fit the floor, got {}",
+                    self.block.len()
+                ),
+            );
+        }
+        let mut ids = std::collections::BTreeMap::new();
+        for (i, b) in self.block.iter().enumerate() {
+            let field = |name: &str| format!("block[{i}].{name}");
+            if !b.center.iter().all(|v| v.is_finite()) {
+                return fail(field("center"), "must be two finite numbers".into());
+            }
+            if let Some(size) = b.size {
+                positive(&field("size"), size)?;
+            }
+            if b.angle_deg.is_some_and(|a| !a.is_finite()) {
+                return fail(field("angle_deg"), "must be a finite angle".into());
+            }
+            if b.pixel.is_some_and(|p| !p.iter().all(|v| v.is_finite())) {
+                return fail(field("pixel"), "must be two finite numbers".into());
+            }
+            match (self.blocks.kind, b.id) {
+                (BlockType::Aruco, None) => {
+                    return fail(
+                        field("center"),
+                        "an ArUco block needs its marker `id`".into(),
+                    )
+                }
+                (BlockType::Aruco, Some(id)) => {
+                    if let Some(first) = ids.insert(id, i) {
+                        return fail(
+                            field("id"),
+                            format!("marker id {id} is also block[{first}]'s; ids must be unique"),
+                        );
+                    }
+                }
+                (BlockType::Color, _) => {}
+            }
+            for (j, other) in self.block[..i].iter().enumerate() {
+                let d = ((b.center[0] - other.center[0]).powi(2)
+                    + (b.center[1] - other.center[1]).powi(2))
+                .sqrt();
+                if d < self.block_size(i).max(self.block_size(j)) {
+                    return fail(
+                        field("center"),
+                        format!("overlaps block[{j}] (centres {d} apart); blocks must not touch"),
+                    );
+                }
+            }
+        }
+        // Collinear centres leave the floor's second direction unknown.
+        let n = self.block.len() as f64;
+        let (mx, my) = self.block.iter().fold((0.0, 0.0), |a, b| {
+            (a.0 + b.center[0] / n, a.1 + b.center[1] / n)
+        });
+        let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+        for b in &self.block {
+            let (dx, dy) = (b.center[0] - mx, b.center[1] - my);
+            sxx += dx * dx;
+            syy += dy * dy;
+            sxy += dx * dy;
+        }
+        let spread_minor =
+            ((sxx + syy) / 2.0 - (((sxx - syy) / 2.0).powi(2) + sxy * sxy).sqrt()).max(0.0) / n;
+        if spread_minor.sqrt() < self.blocks.size {
+            return fail(
+                "block".into(),
+                "the block centres lie (almost) on one line; spread the blocks over the floor"
+                    .into(),
+            );
+        }
+        if let Some(camera) = &self.camera {
+            if let Some(f) = camera.focal_px {
+                positive("camera.focal_px", f)?;
+            }
+            if camera
+                .principal_point
+                .is_some_and(|p| !p.iter().all(|v| v.is_finite()))
+            {
+                return fail(
+                    "camera.principal_point".into(),
+                    "must be two finite numbers".into(),
+                );
+            }
+            if let Some(d) = &camera.distortion {
+                if !(d.len() == 4 || d.len() == 5) || !d.iter().all(|v| v.is_finite()) {
+                    return fail(
+                        "camera.distortion".into(),
+                        "must be 4 or 5 finite numbers [k1, k2, p1, p2, k3]".into(),
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The layout as TOML text, with a comment header.
     pub fn to_toml(&self, header: &str) -> Result<String> {
         let body = toml::to_string(self)

@@ -74,6 +74,10 @@ pub enum Error {
     },
 
     // --- analysis -------------------------------------------------------------------
+    /// The floor could not be calibrated from the frame (too few blocks found, ...).
+    #[error("calibration: {0}")]
+    Calibration(String),
+
     /// The gait model could not produce a result (e.g. a degenerate body shape).
     #[error("gait model: {0}")]
     Model(String),
@@ -101,7 +105,7 @@ impl Error {
             | Error::Video { .. }
             | Error::Write { .. }
             | Error::NotImplemented(_) => 2,
-            Error::Model(_) => 1,
+            Error::Model(_) | Error::Calibration(_) => 1,
         }
     }
 }

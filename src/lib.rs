@@ -23,6 +23,7 @@
 //! - **Robot:** arc length `s` from the base end (ξ = 0, section 1) to the tip (ξ = n).
 
 pub mod calibration;
+pub mod camera;
 pub mod config;
 pub mod error;
 pub mod model;

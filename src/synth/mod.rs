@@ -7,10 +7,9 @@
 //!
 //! - [`locomotion`]: the gait model's shapes resting on the floor, moved by contacts
 //!   that do not slip.
-//! - [`camera`]: the pinhole camera with lens distortion.
+//! - [`crate::camera`]: the pinhole camera with lens distortion.
 //! - [`render`]: floor, blocks, robot, sensor effects.
 
-pub mod camera;
 pub mod locomotion;
 pub mod render;
 
@@ -22,13 +21,13 @@ use nalgebra::{Matrix3, Point2, Point3, Translation3};
 use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
+use crate::camera::{fit_distance, Camera, CameraPlacement};
 use crate::config::{BlockKind, BlockSpec, BlockType, FloorLayout, Rgb, RobotSpec, Units};
 use crate::error::{Error, Result};
 use crate::model::gaits::Gait;
 use crate::model::predict::{self, DEFAULT_TOLERANCE_M};
 use crate::report::{create_out_dir, temporary_path, write_atomic, write_error};
 use crate::video::{Codec, Frame, FrameSink};
-use camera::{fit_distance, Camera, CameraPlacement};
 use locomotion::{
     cycle_velocity, frame_truth, simulate, FrameTruth, JointTrajectory, LocomotionOptions,
 };

@@ -17,7 +17,7 @@ use nalgebra::{Point2, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
-use super::camera::Camera;
+use crate::camera::Camera;
 use crate::model::kinematics::RobotPose;
 
 /// Floor samples per pixel along each axis.
@@ -485,8 +485,8 @@ fn lattice_hash(x: i64, y: i64, seed: u64) -> f64 {
 mod tests {
     //! The renderer against its own camera: projected truth lands on what is drawn.
     use super::*;
+    use crate::camera::CameraPlacement;
     use crate::model::kinematics::{base_frame, RobotGeometry, SectionJoints};
-    use crate::synth::camera::CameraPlacement;
 
     fn camera() -> Camera {
         let placement = CameraPlacement {
