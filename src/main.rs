@@ -9,7 +9,8 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use srs_track::config::BlockType;
+use srs_track::calibration;
+use srs_track::config::{BlockType, FloorLayout};
 use srs_track::config::{RobotSpec, BUILTIN_ROBOT_PATH};
 use srs_track::model::gaits::{Gait, RollingParams, SidewindingParams};
 use srs_track::model::ik::IkOptions;
@@ -17,6 +18,7 @@ use srs_track::model::predict::RestRule;
 use srs_track::model::{self, ModelInput, ModelOptions};
 use srs_track::report;
 use srs_track::synth::{self, SynthOptions};
+use srs_track::video;
 use srs_track::video::Codec;
 use srs_track::Error;
 
@@ -283,7 +285,11 @@ fn one_line(rendered: &str) -> String {
 fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
         Some(Command::Model(args)) => run_model(args),
-        Some(Command::Calibrate { .. }) => Err(Error::NotImplemented("srs-track calibrate")),
+        Some(Command::Calibrate {
+            image_or_video,
+            calib,
+            out,
+        }) => run_calibrate(&image_or_video, &calib, out),
         Some(Command::Synth(args)) => run_synth(args),
         Some(Command::Table { .. }) => Err(Error::NotImplemented("srs-track table")),
         Some(Command::Batch { .. }) => Err(Error::NotImplemented("srs-track batch")),
@@ -381,6 +387,63 @@ fn run_model(args: ModelArgs) -> Result<(), Error> {
     report::model::write(&result, &robot, &source, &out)?;
     print!("{}", report::model::stdout_table(&result));
     println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn run_calibrate(input: &Path, calib: &Path, out: Option<PathBuf>) -> Result<(), Error> {
+    let layout = FloorLayout::load(calib)?;
+    let stem = input
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let out = out.unwrap_or_else(|| Path::new("reports").join(stem));
+    for name in ["calibration.json", "detections.png", "rectified.png"] {
+        refuse_overwriting(input, &out.join(name))?;
+    }
+    let frame_index = layout.camera.as_ref().and_then(|c| c.frame).unwrap_or(0);
+    let frame = video::read_frame(input, frame_index)?;
+    let calibration = calibration::calibrate(&frame, &layout)?;
+    report::calibration::write(
+        &calibration,
+        &layout,
+        &frame,
+        &input.display().to_string(),
+        &out,
+    )?;
+    println!(
+        "{} blocks ({} corners), reprojection RMS {:.3} px{}",
+        calibration.blocks,
+        calibration.points,
+        calibration.reprojection_rms_px,
+        calibration
+            .camera
+            .as_ref()
+            .map_or(String::new(), |c| format!(
+                "; camera {:.1} {} above the floor (focal {:?})",
+                c.height, calibration.units, c.focal_source
+            ))
+    );
+    for w in &calibration.warnings {
+        println!("note: {w}");
+    }
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+/// Refuses to write `output` when it is the input file.
+fn refuse_overwriting(input: &Path, output: &Path) -> Result<(), Error> {
+    let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize()) else {
+        return Ok(());
+    };
+    if a == b {
+        return Err(Error::InvalidArgument {
+            flag: "--out".into(),
+            message: format!(
+                "{} would overwrite the input; choose another folder",
+                b.display()
+            ),
+        });
+    }
     Ok(())
 }
 

@@ -192,12 +192,8 @@ impl FrameSource {
             return Ok(None);
         }
         let (width, height) = (self.mat.cols() as u32, self.mat.rows() as u32);
-        let continuous = if self.mat.is_continuous() {
-            self.mat.clone()
-        } else {
-            self.mat.try_clone().unwrap_or_default()
-        };
-        let bytes = continuous.data_bytes().map_err(|e| Error::Video {
+        // Decoded frames are continuous; `data_bytes` refuses anything else.
+        let bytes = self.mat.data_bytes().map_err(|e| Error::Video {
             path: self.path.clone(),
             message: format!("unexpected frame layout: {e}"),
         })?;
@@ -213,4 +209,68 @@ impl FrameSource {
             bgr: bytes.to_vec(),
         }))
     }
+}
+
+/// File extensions read as still images rather than videos.
+pub const IMAGE_EXTENSIONS: [&str; 7] = ["png", "jpg", "jpeg", "bmp", "tif", "tiff", "webp"];
+
+/// Whether `path` names a still image (by its extension).
+pub fn is_image_path(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+}
+
+/// Reads a still image as a BGR frame.
+pub fn read_image(path: &Path) -> Result<Frame> {
+    if !path.is_file() {
+        return Err(Error::Read {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
+        });
+    }
+    let bad = |message: String| Error::Video {
+        path: path.to_path_buf(),
+        message,
+    };
+    let name = path
+        .to_str()
+        .ok_or_else(|| bad("the path is not valid UTF-8".into()))?;
+    let mat = opencv::imgcodecs::imread(name, opencv::imgcodecs::IMREAD_COLOR)
+        .map_err(|e| bad(e.to_string()))?;
+    if mat.empty() {
+        return Err(bad(
+            "cannot be read as an image; is it a PNG or JPEG file?".into()
+        ));
+    }
+    let (width, height) = (mat.cols() as u32, mat.rows() as u32);
+    let bytes = mat.data_bytes().map_err(|e| bad(e.to_string()))?;
+    Ok(Frame {
+        width,
+        height,
+        bgr: bytes.to_vec(),
+    })
+}
+
+/// Frame `index` of a video, or the image itself.
+pub fn read_frame(path: &Path, index: u64) -> Result<Frame> {
+    if is_image_path(path) {
+        return read_image(path);
+    }
+    let mut source = FrameSource::open(path)?;
+    let mut k = 0;
+    while let Some(frame) = source.next_frame()? {
+        if k == index {
+            return Ok(frame);
+        }
+        k += 1;
+    }
+    Err(Error::Video {
+        path: path.to_path_buf(),
+        message: if k == 0 {
+            "has no frames that can be decoded; is it a video file FFmpeg reads?".into()
+        } else {
+            format!("has {k} frames, so there is no frame {index} ([camera] frame)")
+        },
+    })
 }

@@ -85,6 +85,11 @@ pub fn detect_colour_blocks(frame: &Frame, colour: Rgb) -> Result<Vec<Detection>
         nalgebra::Vector3::new(1.0, 1.0, 1.0) / 3f64.sqrt()
     };
     let mut soft = vec![0f32; w * h];
+    let luma: Vec<f32> = frame
+        .bgr
+        .chunks_exact(3)
+        .map(|p| 0.114 * p[0] as f32 + 0.587 * p[1] as f32 + 0.299 * p[2] as f32)
+        .collect();
     let mut hard = vec![0u8; w * h];
     let mut count = 0usize;
     for (p, px) in frame.bgr.chunks_exact(3).enumerate() {
@@ -146,7 +151,14 @@ pub fn detect_colour_blocks(frame: &Frame, colour: Rgb) -> Result<Vec<Detection>
             .collect();
         order_counter_clockwise(&mut pts);
         let rough = [pts[0], pts[1], pts[2], pts[3]];
-        let refined = refine_quad(&soft, w, h, &rough).unwrap_or(rough);
+        // Edges from luma where the block differs from its surroundings in brightness
+        // (full resolution even in 4:2:0 video), else from the colour signal.
+        let signal = if luma_contrast(&luma, w, h, &rough) >= LUMA_CONTRAST {
+            &luma
+        } else {
+            &soft
+        };
+        let refined = refine_quad(signal, w, h, &rough).unwrap_or(rough);
         let pts = refined;
         found.push(Detection {
             id: None,
@@ -154,6 +166,33 @@ pub fn detect_colour_blocks(frame: &Frame, colour: Rgb) -> Result<Vec<Detection>
         });
     }
     Ok(found)
+}
+
+/// Brightness difference (8-bit levels) between a block and its surroundings above
+/// which its edges are found in luma.
+const LUMA_CONTRAST: f64 = 25.0;
+
+/// Luma difference between a quad's centre and points just outside its sides.
+fn luma_contrast(luma: &[f32], w: usize, h: usize, quad: &[Point2<f64>; 4]) -> f64 {
+    let centre = Point2::from(
+        quad.iter()
+            .fold(nalgebra::Vector2::zeros(), |a, p| a + p.coords)
+            / 4.0,
+    );
+    let Some(inside) = sample(luma, w, h, centre) else {
+        return 0.0;
+    };
+    let outside: Vec<f64> = (0..4)
+        .filter_map(|k| {
+            let mid = Point2::from((quad[k].coords + quad[(k + 1) % 4].coords) / 2.0);
+            let out = mid + (mid - centre).normalize() * 3.0;
+            sample(luma, w, h, out)
+        })
+        .collect();
+    if outside.is_empty() {
+        return 0.0;
+    }
+    (outside.iter().sum::<f64>() / outside.len() as f64 - inside).abs()
 }
 
 /// Half-length of the intensity profile across an edge (px).
@@ -243,11 +282,15 @@ pub fn refine_quad(
         }
         lines.push(fit_line(&edge)?);
     }
+    let shortest = (0..4)
+        .map(|k| (quad[(k + 1) % 4] - quad[k]).norm())
+        .fold(f64::INFINITY, f64::min);
     let mut out = [Point2::origin(); 4];
     for k in 0..4 {
         // Corner k joins side k-1 (into it) and side k (out of it).
         out[k] = intersect(&lines[(k + 3) % 4], &lines[k])?;
-        if (out[k] - quad[k]).norm() > 3.0 {
+        // The rough corner (a polygon fit) may cut the corner, but not by a third of a side.
+        if (out[k] - quad[k]).norm() > (shortest / 3.0).max(3.0) {
             return None;
         }
     }

@@ -4,6 +4,7 @@
 //! the destination folder and renamed over the final name once complete
 //! ([`write_atomic`]).
 
+pub mod calibration;
 pub mod model;
 pub mod plots;
 
