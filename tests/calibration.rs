@@ -17,7 +17,6 @@ use common::{repo_path, TestResult};
 use nalgebra::Point2;
 use opencv::core::{Mat, Point2f, Size, TermCriteria, Vector};
 use opencv::imgproc;
-use opencv::prelude::*;
 use srs_track::calibration::{self, blocks::frame_to_mat, homography};
 use srs_track::config::FloorLayout;
 use srs_track::video::read_image;
