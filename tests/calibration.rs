@@ -91,3 +91,155 @@ fn charuco_photos_calibrate_within_0_8_mm() -> TestResult {
     }
     Ok(())
 }
+
+/// A floor.toml of four colour blocks with `blocks` replaced by `blocks_toml`.
+fn floor_toml(blocks_toml: &str, centres: &[(f64, f64)]) -> String {
+    let mut text = format!("units = \"cm\"\n\n[blocks]\n{blocks_toml}\nsize = 10.0\n");
+    for (i, (x, y)) in centres.iter().enumerate() {
+        text.push_str(&format!("\n[[block]]\ncenter = [{x}, {y}]\nid = {i}\n"));
+    }
+    text
+}
+
+const SPREAD: [(f64, f64); 4] = [(0.0, 0.0), (100.0, 0.0), (80.0, 90.0), (-20.0, 60.0)];
+
+fn blank_png(path: &std::path::Path, bgr: [f64; 3]) -> TestResult {
+    let img = Mat::new_rows_cols_with_default(
+        120,
+        160,
+        opencv::core::CV_8UC3,
+        opencv::core::Scalar::new(bgr[0], bgr[1], bgr[2], 0.0),
+    )?;
+    assert!(opencv::imgcodecs::imwrite_def(
+        path.to_str().ok_or("path")?,
+        &img
+    )?);
+    Ok(())
+}
+
+fn calibrate_fails(image: &std::path::Path, floor: &str) -> (i32, String) {
+    let dir = image.parent().expect("in a folder");
+    let toml = dir.join("floor.toml");
+    std::fs::write(&toml, floor).expect("writes");
+    common::failure(
+        common::srs_track()
+            .arg("calibrate")
+            .arg(image)
+            .arg("--calib")
+            .arg(&toml)
+            .arg("--out")
+            .arg(dir.join("out")),
+    )
+}
+
+#[test]
+fn bad_calibration_inputs_get_one_clear_error() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let carpet = dir.path().join("carpet.png");
+    blank_png(&carpet, [122.0, 138.0, 150.0])?;
+    let colour = "kind = \"color\"\ncolor = \"#1e4bd2\"";
+    let cases: Vec<(&str, String, i32, &str)> = vec![
+        (
+            "no blocks in the frame",
+            floor_toml(colour, &SPREAD),
+            1,
+            "found 0 block",
+        ),
+        (
+            "fewer than 4 blocks",
+            floor_toml(colour, &SPREAD[..3]),
+            2,
+            "at least 4 blocks",
+        ),
+        (
+            "collinear blocks",
+            floor_toml(
+                colour,
+                &[(0.0, 0.0), (50.0, 0.0), (100.0, 0.0), (150.0, 0.0)],
+            ),
+            2,
+            "one line",
+        ),
+        (
+            "coincident blocks",
+            floor_toml(
+                colour,
+                &[(0.0, 0.0), (3.0, 0.0), (100.0, 0.0), (50.0, 80.0)],
+            ),
+            2,
+            "overlaps",
+        ),
+        (
+            "unknown dictionary",
+            floor_toml("kind = \"aruco\"\ndictionary = \"DICT_9X9_1\"", &SPREAD),
+            2,
+            "unknown ArUco dictionary",
+        ),
+        (
+            "colour of half the frame",
+            floor_toml("kind = \"color\"\ncolor = \"#968a7a\"", &SPREAD),
+            2,
+            "matches 100 % of the frame",
+        ),
+    ];
+    for (what, floor, code, says) in cases {
+        let (got, stderr) = calibrate_fails(&carpet, &floor);
+        assert_eq!(got, code, "{what}: {stderr}");
+        common::assert_one_error_line(&stderr);
+        assert!(stderr.contains(says), "{what}: {stderr}");
+    }
+    // Config errors name the file, field and line.
+    let (_, stderr) = calibrate_fails(
+        &carpet,
+        &floor_toml(colour, &SPREAD).replace("size = 10.0", "size = -10.0"),
+    );
+    assert!(
+        stderr.contains("floor.toml: line 6: blocks.size"),
+        "{stderr}"
+    );
+
+    let text = dir.path().join("frame.png");
+    std::fs::write(&text, "this is not an image")?;
+    let (got, stderr) = calibrate_fails(&text, &floor_toml(colour, &SPREAD));
+    assert_eq!(got, 2, "{stderr}");
+    common::assert_one_error_line(&stderr);
+    assert!(stderr.contains("cannot be read as an image"), "{stderr}");
+    Ok(())
+}
+
+#[test]
+fn calibrate_writes_its_report_for_a_sample_clip() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let assert = common::srs_track()
+        .arg("calibrate")
+        .arg(repo_path("samples/helical-rolling/video.mp4"))
+        .arg("--calib")
+        .arg(repo_path("samples/helical-rolling/floor.toml"))
+        .arg("--out")
+        .arg(dir.path())
+        .assert()
+        .success();
+    let stdout = String::from_utf8_lossy(&assert.get_output().stdout).into_owned();
+    assert!(stdout.contains("10 blocks (40 corners)"), "{stdout}");
+    for name in ["calibration.json", "detections.png", "rectified.png"] {
+        assert!(
+            std::fs::metadata(dir.path().join(name))?.len() > 1000,
+            "{name}"
+        );
+    }
+    let cal: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(
+        dir.path().join("calibration.json"),
+    )?)?;
+    let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo_path(
+        "samples/helical-rolling/truth.json",
+    ))?)?;
+    let rms = cal["reprojection_rms_px"].as_f64().ok_or("rms")?;
+    assert!(rms <= 0.3, "RMS {rms} px on the H.264 sample");
+    let height = cal["camera"]["height"].as_f64().ok_or("height")?;
+    let true_height = truth["camera"]["height"].as_f64().ok_or("true height")?;
+    assert!(
+        ((height - true_height) / true_height).abs() < 0.01,
+        "height {height} vs {true_height}"
+    );
+    Ok(())
+}
