@@ -300,8 +300,8 @@ fn unwritable_output_folder_is_a_clear_error() -> TestResult {
 #[test]
 fn commands_of_later_issues_say_so() {
     let cases: [&[&str]; 3] = [
-        &["calibrate", "frame.png", "--calib", "floor.toml"],
         &["table", "a.json"],
+        &["batch", "trials.csv"],
         &["video.mp4", "--calib", "floor.toml"],
     ];
     for args in cases {
