@@ -516,6 +516,15 @@ impl FloorLayout {
                     )
                 }
                 (BlockType::Aruco, Some(id)) => {
+                    let dictionary = self.blocks.dictionary.as_deref().unwrap_or_default();
+                    if let Some(size) = crate::calibration::aruco::dictionary_size(dictionary) {
+                        if id >= size {
+                            return fail(
+                                field("id"),
+                                format!("{dictionary} has ids 0 to {}, not {id}", size - 1),
+                            );
+                        }
+                    }
                     if let Some(first) = ids.insert(id, i) {
                         return fail(
                             field("id"),
@@ -572,6 +581,12 @@ impl FloorLayout {
                 );
             }
             if let Some(d) = &camera.distortion {
+                if camera.focal_px.is_none() && d.iter().any(|&k| k != 0.0) {
+                    return fail(
+                        "camera.distortion".into(),
+                        "lens distortion needs the intrinsics too: give camera.focal_px".into(),
+                    );
+                }
                 if !(d.len() == 4 || d.len() == 5) || !d.iter().all(|v| v.is_finite()) {
                     return fail(
                         "camera.distortion".into(),

@@ -260,7 +260,13 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            // One line, whatever a library below put in its message.
+            let message = e
+                .to_string()
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .join(" ");
+            eprintln!("error: {message}");
             ExitCode::from(e.exit_code() as u8)
         }
     }
@@ -449,6 +455,18 @@ fn refuse_overwriting(input: &Path, output: &Path) -> Result<(), Error> {
 
 fn run_synth(args: SynthArgs) -> Result<(), Error> {
     let (robot, _) = load_robot(args.robot.as_deref())?;
+    if let Some(input) = &args.robot {
+        for name in [
+            "robot.toml",
+            "floor.toml",
+            "truth.csv",
+            "truth.json",
+            "video.mp4",
+            "video.mkv",
+        ] {
+            refuse_overwriting(input, &args.out.join(name))?;
+        }
+    }
     let gait = match args.gait {
         GaitName::Sidewinding => Gait::Sidewinding(SidewindingParams::default()),
         GaitName::HelicalRolling => Gait::HelicalRolling(RollingParams::default()),

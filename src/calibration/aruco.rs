@@ -34,6 +34,19 @@ pub const DICTIONARIES: [(&str, aruco::PREDEFINED_DICTIONARY_NAME); 21] = {
     ]
 };
 
+/// Number of markers in a predefined dictionary, by name (without opening it).
+pub fn dictionary_size(name: &str) -> Option<u32> {
+    match name {
+        "DICT_ARUCO_ORIGINAL" => Some(1024),
+        "DICT_APRILTAG_16h5" => Some(30),
+        "DICT_APRILTAG_25h9" => Some(35),
+        "DICT_APRILTAG_36h10" => Some(2320),
+        "DICT_APRILTAG_36h11" => Some(587),
+        _ if DICTIONARIES.iter().any(|(n, _)| *n == name) => name.rsplit('_').next()?.parse().ok(),
+        _ => None,
+    }
+}
+
 /// A dictionary by name.
 pub fn dictionary(name: &str) -> Result<opencv::core::Ptr<aruco::Dictionary>> {
     let known = DICTIONARIES
@@ -51,7 +64,7 @@ pub fn dictionary(name: &str) -> Result<opencv::core::Ptr<aruco::Dictionary>> {
             ),
         })?;
     aruco::get_predefined_dictionary(known.1)
-        .map_err(|e| Error::Model(format!("ArUco dictionary {name}: {e}")))
+        .map_err(|e| Error::Calibration(format!("ArUco dictionary {name}: {e}")))
 }
 
 /// The cells of marker `id` (border included), row by row from its top edge;
@@ -68,13 +81,13 @@ pub fn marker_bits(name: &str, id: u32) -> Result<(Vec<bool>, usize)> {
     let cells = dict.marker_size() as usize + 2;
     let mut img = Mat::default();
     aruco::draw_marker(&dict, id as i32, cells as i32, &mut img, 1)
-        .map_err(|e| Error::Model(format!("drawing ArUco marker {id}: {e}")))?;
+        .map_err(|e| Error::Calibration(format!("drawing ArUco marker {id}: {e}")))?;
     let mut bits = Vec::with_capacity(cells * cells);
     for r in 0..cells as i32 {
         for c in 0..cells as i32 {
             let v = *img
                 .at_2d::<u8>(r, c)
-                .map_err(|e| Error::Model(format!("ArUco marker {id}: {e}")))?;
+                .map_err(|e| Error::Calibration(format!("ArUco marker {id}: {e}")))?;
             bits.push(v > 127);
         }
     }

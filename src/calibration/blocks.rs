@@ -51,7 +51,7 @@ impl Detection {
 }
 
 fn cv(e: opencv::Error) -> Error {
-    Error::Model(format!("OpenCV: {e}"))
+    Error::Calibration(format!("OpenCV: {e}"))
 }
 
 /// The frame as an OpenCV BGR image.

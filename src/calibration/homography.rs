@@ -193,12 +193,14 @@ pub fn estimate_focal(image_from_floor: &Matrix3<f64>, c: Point2<f64>) -> Option
     (inv_f2 > 0.0).then(|| 1.0 / inv_f2.sqrt())
 }
 
-/// The camera of a homography: `H ∝ K·[r1 r2 t]` (floor units in `t`).
+/// The camera of a homography: `H ∝ K·[r1 r2 t]` (floor units in `t`); the sign of
+/// the scale is the one that puts `floor_points` (the fitted corners) in front of it.
 pub fn camera_from_homography(
     image_from_floor: &Matrix3<f64>,
     k: Matrix3<f64>,
     distortion: [f64; 5],
     size: (u32, u32),
+    floor_points: &[Point2<f64>],
 ) -> Option<Camera> {
     let b = k.try_inverse()? * image_from_floor;
     let (b1, b2, b3) = (
@@ -207,7 +209,11 @@ pub fn camera_from_homography(
         b.column(2).into_owned(),
     );
     let mut lambda = 2.0 / (b1.norm() + b2.norm());
-    if (b3 * lambda).z < 0.0 {
+    let depth: f64 = floor_points
+        .iter()
+        .map(|p| (b1 * p.x + b2 * p.y + b3).z)
+        .sum();
+    if depth * lambda < 0.0 {
         lambda = -lambda;
     }
     let r1 = b1 * lambda;
@@ -291,7 +297,8 @@ mod tests {
             / src.len() as f64)
             .sqrt();
         assert!(rms < 0.3, "RMS {rms} px");
-        let exact = camera_from_homography(&h, cam.k, [0.0; 5], (1280, 720)).expect("a camera");
+        let exact =
+            camera_from_homography(&h, cam.k, [0.0; 5], (1280, 720), &src).expect("a camera");
         assert!((exact.height_above_floor() - cam.height_above_floor()).abs() < 1e-6);
         let f = estimate_focal(&h, Point2::new(cam.k[(0, 2)], cam.k[(1, 2)])).expect("tilted view");
         assert!(

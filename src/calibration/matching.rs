@@ -1,19 +1,24 @@
 //! Which detected block is which layout block, without hints (pure Rust).
 //!
-//! A camera in front of the floor maps it by a homography that keeps the order of
-//! points around their convex hull (perspective keeps convexity for points in front of
-//! the camera). So every run of 4 consecutive hull points of the detections is tried
-//! against every run of 4 consecutive hull points of the layout, both ways round; each
-//! gives a homography from the centres, which maps every layout block into the image,
-//! where it claims the nearest detection within half a block. The assignment with the
-//! most blocks and then the smallest error wins. If a different assignment does as
-//! well (a layout that looks the same rotated or mirrored), the layout is ambiguous.
-//! `pixel` hints in `floor.toml` are honoured: a candidate must put every hinted block
-//! on its hint.
+//! A camera above the floor maps it by a homography that keeps the order of points
+//! around their convex hull (perspective keeps convexity for points in front of the
+//! camera) and turns it the other way round (the floor's Y is up, the image's v down;
+//! a camera cannot mirror the floor). So every ordered choice of 4 outline points of the
+//! detections is tried against every ordered choice of 4 outline points of the layout,
+//! at every cyclic start; each gives a homography from the centres, which maps every
+//! layout block into the image, where it claims the nearest detection within a block's
+//! size. The assignment with the most blocks and then the smallest error wins. If a
+//! different assignment does as well (a layout that looks the same after a rotation),
+//! the layout is ambiguous. `pixel` hints in `floor.toml` are honoured: a candidate
+//! must put every hinted block on its hint, and must still be the only good one.
 
 use nalgebra::Point2;
 
 use super::homography::{apply, dlt};
+
+/// Largest number of 4-point choices per outline tried exhaustively (an outline of up to
+/// 14 blocks); larger outlines try runs of 4 neighbours.
+const MAX_SUBSEQUENCES: usize = 1001;
 
 /// A correspondence between detections and layout blocks.
 #[derive(Debug, Clone, PartialEq)]
@@ -82,30 +87,47 @@ pub fn assign(
     }
     let hd = convex_hull(detected);
     let hl = convex_hull(layout);
-    if hd.len() < 3 || hl.len() < 3 {
+    if hd.len() < 4 || hl.len() < 4 {
         return Err(MatchError::NoFit);
     }
     let reach = block_px.max(4.0);
     let mut best: Vec<Assignment> = Vec::new();
-    let runs = |hull: &[usize]| -> Vec<Vec<usize>> {
+    // Candidate point sequences in hull order: every ordered choice of 4 hull points
+    // while that stays small (a block on a straight stretch of the outline, or one
+    // out of view, then does not break the order), else runs of 4 neighbours.
+    let sequences = |hull: &[usize]| -> Vec<Vec<usize>> {
         let n = hull.len();
-        let len = n.min(4);
-        (0..n)
-            .map(|s| (0..len).map(|k| hull[(s + k) % n]).collect())
-            .collect()
+        if n < 4 {
+            return Vec::new();
+        }
+        let choose4 = n * (n - 1) * (n - 2) * (n - 3) / 24;
+        if choose4 <= MAX_SUBSEQUENCES {
+            let mut out = Vec::with_capacity(choose4);
+            for a in 0..n {
+                for b in a + 1..n {
+                    for c in b + 1..n {
+                        for d in c + 1..n {
+                            out.push(vec![hull[a], hull[b], hull[c], hull[d]]);
+                        }
+                    }
+                }
+            }
+            out
+        } else {
+            (0..n)
+                .map(|s| (0..4).map(|k| hull[(s + k) % n]).collect())
+                .collect()
+        }
     };
-    for rd in runs(&hd) {
-        for rl in runs(&hl) {
-            for reversed in [false, true] {
-                let mut rl = rl.clone();
-                if reversed {
-                    rl.reverse();
-                }
-                if rl.len() != rd.len() {
-                    continue;
-                }
-                let src: Vec<Point2<f64>> = rl.iter().map(|&i| layout[i]).collect();
-                let dst: Vec<Point2<f64>> = rd.iter().map(|&i| detected[i]).collect();
+    let (sd, sl) = (sequences(&hd), sequences(&hl));
+    for rd in &sd {
+        for rl in &sl {
+            // A camera above the floor turns the layout's counter-clockwise order
+            // (Y up) into a clockwise one in pixels (v down): the detected sequence
+            // runs the other way round; every cyclic start is tried.
+            for start in 0..4 {
+                let src: Vec<Point2<f64>> = (0..4).map(|k| layout[rl[(start + k) % 4]]).collect();
+                let dst: Vec<Point2<f64>> = (0..4).rev().map(|k| detected[rd[k]]).collect();
                 let Some(h) = dlt(&src, &dst) else { continue };
                 let Some(candidate) = claim(&h, detected, layout, reach) else {
                     continue;
@@ -142,7 +164,7 @@ pub fn assign(
             && c.pairs.len() == first.pairs.len()
             && c.rms_px < (first.rms_px * 3.0).max(0.25 * reach)
     });
-    if rival.is_some() && hints.is_empty() {
+    if rival.is_some() {
         return Err(MatchError::Ambiguous);
     }
     Ok(first)
@@ -232,6 +254,36 @@ mod tests {
         for (d, li) in a.pairs {
             assert_eq!(order[d], li);
         }
+    }
+
+    #[test]
+    fn a_grid_with_blocks_on_its_edges_matches() {
+        // 3 × 3 grid minus the centre, slightly irregular so that it has no symmetry;
+        // the edge midpoints lie (almost) on the outline.
+        let l: Vec<_> = [
+            (0.0, 0.0),
+            (50.0, 0.0),
+            (100.0, 0.0),
+            (100.0, 50.0),
+            (100.0, 100.0),
+            (50.0, 100.0),
+            (0.0, 100.0),
+            (0.0, 60.0),
+        ]
+        .iter()
+        .map(|&(x, y)| Point2::new(x, y))
+        .collect();
+        let detected: Vec<_> = l
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                apply(&view(), p)
+                    + nalgebra::Vector2::new(0.2 * (i as f64).sin(), 0.2 * (i as f64).cos())
+            })
+            .collect();
+        let a = assign(&detected, &l, &[], 20.0).expect("a fit");
+        assert_eq!(a.pairs.len(), 8);
+        assert!(a.pairs.iter().all(|&(d, l)| d == l));
     }
 
     #[test]

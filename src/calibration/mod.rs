@@ -149,6 +149,15 @@ fn calibration_error(message: String) -> Error {
 
 /// Calibrates the floor on one frame.
 pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration> {
+    if frame.width == 0
+        || frame.height == 0
+        || frame.bgr.len() != frame.width as usize * frame.height as usize * 3
+    {
+        return Err(calibration_error(format!(
+            "the frame is not {} × {} BGR pixels",
+            frame.width, frame.height
+        )));
+    }
     let camera_spec = layout.camera.clone().unwrap_or_default();
     let principal = camera_spec
         .principal_point
@@ -161,7 +170,9 @@ pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration
         });
     let mut distortion = [0.0; 5];
     if let Some(d) = &camera_spec.distortion {
-        distortion[..d.len()].copy_from_slice(d);
+        for (slot, k) in distortion.iter_mut().zip(d) {
+            *slot = *k;
+        }
     }
     let distorted = distortion.iter().any(|&k| k != 0.0);
     if distorted && camera_spec.focal_px.is_none() {
@@ -260,10 +271,13 @@ pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration
                 .enumerate()
                 .filter_map(|(i, b)| b.pixel.map(|p| (i, undistort(Point2::new(p[0], p[1])))))
                 .collect();
-            let block_px = detections
+            // A typical block's diagonal: the median, so a stray blob cannot widen it.
+            let mut diagonals: Vec<f64> = detections
                 .iter()
                 .map(|d| (d.corners[0] - d.corners[2]).norm())
-                .fold(0.0, f64::max);
+                .collect();
+            diagonals.sort_by(f64::total_cmp);
+            let block_px = diagonals[diagonals.len() / 2];
             let assignment = matching::assign(&centres, &layout_centres, &hints, block_px).map_err(|e| match e {
                 matching::MatchError::TooFew => calibration_error("fewer than 4 blocks to match".into()),
                 matching::MatchError::Ambiguous => Error::InvalidArgument {
@@ -286,20 +300,22 @@ pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration
             })?;
             for &(d, l) in &assignment.pairs {
                 let projected = layout_corners(layout, l).map(|c| homography::apply(&h0, &c));
-                let mut order = [usize::MAX; 4];
-                let mut taken = [false; 4];
-                for (lc, p) in projected.iter().enumerate() {
-                    if let Some((dc, _)) = detections[d]
-                        .corners
-                        .iter()
-                        .enumerate()
-                        .filter(|(k, _)| !taken[*k])
-                        .min_by(|a, b| (a.1 - p).norm().total_cmp(&(b.1 - p).norm()))
-                    {
-                        taken[dc] = true;
-                        order[lc] = dc;
-                    }
-                }
+                // The detected corners run round the block one way: of the 4 cyclic
+                // shifts, both ways round, the one nearest the projected layout corners.
+                let cost = |order: &[usize; 4]| -> f64 {
+                    (0..4)
+                        .map(|c| (detections[d].corners[order[c]] - projected[c]).norm_squared())
+                        .sum()
+                };
+                let order = (0..4)
+                    .flat_map(|r| {
+                        [
+                            [r, (r + 1) % 4, (r + 2) % 4, (r + 3) % 4],
+                            [r, (r + 3) % 4, (r + 2) % 4, (r + 1) % 4],
+                        ]
+                    })
+                    .min_by(|a, b| cost(a).total_cmp(&cost(b)))
+                    .unwrap_or([0, 1, 2, 3]);
                 pairs.push((d, l, order));
             }
         }
@@ -411,7 +427,7 @@ pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration
     }
     let camera = k
         .and_then(|k| {
-            homography::camera_from_homography(&h, k, distortion, (frame.width, frame.height))
+            homography::camera_from_homography(&h, k, distortion, (frame.width, frame.height), &src)
         })
         .map(|model| CameraFit {
             k: rows(&model.k),
@@ -426,6 +442,9 @@ pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration
             height: model.height_above_floor(),
             model,
         });
+    if camera.as_ref().is_some_and(|c| c.height <= 0.0) {
+        warnings.push("the camera comes out below the floor: are floor.toml's X and Y left-handed (Y must be 90° counter-clockwise from X seen from above)?".into());
+    }
     let block_fits = pairs
         .iter()
         .enumerate()

@@ -72,9 +72,14 @@ impl JointTrajectory {
         })
     }
 
-    /// A trajectory from given samples at phases k/N.
-    pub fn from_samples(samples: Vec<Vec<SectionJoints>>) -> JointTrajectory {
-        JointTrajectory { samples }
+    /// A trajectory from given samples at phases k/N; `None` if there are none or
+    /// they differ in their number of sections.
+    pub fn from_samples(samples: Vec<Vec<SectionJoints>>) -> Option<JointTrajectory> {
+        let sections = samples.first()?.len();
+        samples
+            .iter()
+            .all(|s| s.len() == sections)
+            .then_some(JointTrajectory { samples })
     }
 
     /// The joints at phase t/T (any real number; the trajectory repeats).
@@ -458,7 +463,7 @@ mod tests {
                 }]
             })
             .collect();
-        let traj = JointTrajectory::from_samples(samples);
+        let traj = JointTrajectory::from_samples(samples).expect("8 samples");
         assert!((traj.at(3.0 / 8.0)[0].l1 - (TAU * 3.0 / 8.0).sin()).abs() < 1e-12);
         assert!((traj.at(1.0 + 3.0 / 8.0)[0].l1 - traj.at(3.0 / 8.0)[0].l1).abs() < 1e-12);
         // Between samples, close to the sine (a smooth interpolant).

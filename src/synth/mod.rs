@@ -22,7 +22,9 @@ use rand::{Rng, SeedableRng};
 use serde::Serialize;
 
 use crate::camera::{fit_distance, Camera, CameraPlacement};
-use crate::config::{BlockKind, BlockSpec, BlockType, FloorLayout, Rgb, RobotSpec, Units};
+use crate::config::{
+    BlockKind, BlockSpec, BlockType, CameraSpec, FloorLayout, Rgb, RobotSpec, Units,
+};
 use crate::error::{Error, Result};
 use crate::model::gaits::Gait;
 use crate::model::predict::{self, DEFAULT_TOLERANCE_M};
@@ -413,7 +415,7 @@ pub fn run(
 
     // Layout, camera, renderer.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(options.seed);
-    let (shapes, layout) = make_layout(
+    let (shapes, mut layout) = make_layout(
         options,
         floor,
         &footprint,
@@ -421,6 +423,15 @@ pub fn run(
         &mut rng,
     )?;
     let camera = make_camera(options, floor);
+    if camera.distortion.iter().any(|&k| k != 0.0) {
+        // A distorted clip is only measurable with its intrinsics: write them down.
+        layout.camera = Some(CameraSpec {
+            frame: None,
+            focal_px: Some(camera.k[(0, 0)]),
+            principal_point: Some([camera.k[(0, 2)], camera.k[(1, 2)]]),
+            distortion: Some(camera.distortion.to_vec()),
+        });
+    }
     let look = RobotLook {
         bands: robot
             .markers
