@@ -243,3 +243,28 @@ fn calibrate_writes_its_report_for_a_sample_clip() -> TestResult {
     );
     Ok(())
 }
+
+#[test]
+fn blocks_off_the_layout_and_layout_blocks_out_of_view_are_reported() -> TestResult {
+    // The board's floor.toml without marker 16, plus a marker 40 that is not on it.
+    let text = std::fs::read_to_string(repo_path("tests/data/charuco/floor.toml"))?;
+    let without_16 = text.replace("[[block]]\ncenter = [140.0, -260.0]\nid = 16\n", "");
+    assert_ne!(without_16, text, "marker 16 is in the file");
+    let edited = format!("{without_16}\n[[block]]\ncenter = [400.0, 400.0]\nid = 40\n");
+    let layout = FloorLayout::from_toml(&edited, std::path::Path::new("edited.toml"))?;
+    let frame = read_image(&repo_path("tests/data/charuco/img_00.jpg"))?;
+    let cal = calibration::calibrate(&frame, &layout)?;
+    assert_eq!(cal.blocks, 16, "the fit goes on with the other markers");
+    assert_eq!(
+        cal.unseen_blocks,
+        vec![16],
+        "block[16] (id 40) is not in the photo"
+    );
+    assert_eq!(
+        cal.unmatched_detections.len(),
+        1,
+        "marker 16 is seen but not in the layout"
+    );
+    assert_eq!(cal.warnings.len(), 2, "{:?}", cal.warnings);
+    Ok(())
+}
