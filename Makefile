@@ -1,5 +1,5 @@
 # srs-track: the two commands of the README's quick start, and a few more.
-#   make demo   install what is missing, build, run srs-track on the bundled sample
+#   make demo   install what is missing, build, run the gait model and calibrate the bundled sample
 #   make test   install what is missing, build, run the whole test suite, fmt, clippy
 #   make samples  regenerate samples/ with srs-track synth (deterministic: fixed seeds)
 
@@ -14,6 +14,7 @@ demo: deps
 	$(CARGO) build --release --locked
 	./target/release/srs-track model --gait sidewinding --out reports/model-sidewinding
 	./target/release/srs-track model --gait helical-rolling --out reports/model-helical-rolling
+	./target/release/srs-track calibrate samples/sidewinding/video.mp4 --calib samples/sidewinding/floor.toml --out reports/calibrate-sidewinding
 
 test: deps
 	$(CARGO) build --all-targets --locked
