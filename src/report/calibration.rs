@@ -25,6 +25,32 @@ fn pt(p: Point2<f64>) -> Point {
     Point::new(p.x.round() as i32, p.y.round() as i32)
 }
 
+/// Text with a dark outline, readable on any floor.
+fn outlined_text(
+    img: &mut Mat,
+    text: &str,
+    at: Point,
+    scale: f64,
+    colour: Scalar,
+    path: &Path,
+) -> Result<()> {
+    for (c, thickness) in [(Scalar::all(0.0), 3), (colour, 1)] {
+        imgproc::put_text(
+            img,
+            text,
+            at,
+            imgproc::FONT_HERSHEY_SIMPLEX,
+            scale,
+            c,
+            thickness,
+            imgproc::LINE_AA,
+            false,
+        )
+        .map_err(cv(path))?;
+    }
+    Ok(())
+}
+
 fn encode_png(path: &Path, image: &Mat) -> Result<()> {
     let mut buf: Vector<u8> = Vector::new();
     opencv::imgcodecs::imencode_def(".png", image, &mut buf).map_err(cv(path))?;
@@ -99,30 +125,7 @@ fn draw_detections(
             None => format!("#{} {:.2}px", fit.index, fit.residual_px),
         };
         let at = Point2::new(fit.centre_px[0] + 12.0, fit.centre_px[1] - 12.0);
-        imgproc::put_text(
-            &mut img,
-            &label,
-            pt(at),
-            imgproc::FONT_HERSHEY_SIMPLEX,
-            0.5 * scale,
-            Scalar::all(0.0),
-            3,
-            imgproc::LINE_AA,
-            false,
-        )
-        .map_err(cv(path))?;
-        imgproc::put_text(
-            &mut img,
-            &label,
-            pt(at),
-            imgproc::FONT_HERSHEY_SIMPLEX,
-            0.5 * scale,
-            colour,
-            1,
-            imgproc::LINE_AA,
-            false,
-        )
-        .map_err(cv(path))?;
+        outlined_text(&mut img, &label, pt(at), 0.5 * scale, colour, path)?;
     }
     for c in &cal.unmatched_detections {
         imgproc::circle(
@@ -146,30 +149,14 @@ fn draw_detections(
             c.height, cal.units
         ))
     );
-    imgproc::put_text(
+    outlined_text(
         &mut img,
         &title,
         Point::new(12, 28),
-        imgproc::FONT_HERSHEY_SIMPLEX,
-        0.7 * scale,
-        Scalar::all(0.0),
-        4,
-        imgproc::LINE_AA,
-        false,
-    )
-    .map_err(cv(path))?;
-    imgproc::put_text(
-        &mut img,
-        &title,
-        Point::new(12, 28),
-        imgproc::FONT_HERSHEY_SIMPLEX,
         0.7 * scale,
         Scalar::all(255.0),
-        1,
-        imgproc::LINE_AA,
-        false,
-    )
-    .map_err(cv(path))?;
+        path,
+    )?;
     Ok(img)
 }
 
@@ -232,35 +219,27 @@ fn draw_rectified(
             &view_from_floor,
             &Point2::new(layout.block[i].center[0], layout.block[i].center[1]),
         );
-        imgproc::put_text(
+        outlined_text(
             &mut view,
             &format!("#{i}"),
             pt(c + nalgebra::Vector2::new(8.0, -8.0)),
-            imgproc::FONT_HERSHEY_SIMPLEX,
             0.5,
             green,
-            1,
-            imgproc::LINE_AA,
-            false,
-        )
-        .map_err(cv(path))?;
+            path,
+        )?;
     }
     let title = format!(
         "floor from above, {} per pixel: {:.3}; layout in green",
         cal.units,
         1.0 / s
     );
-    imgproc::put_text(
+    outlined_text(
         &mut view,
         &title,
         Point::new(12, 24),
-        imgproc::FONT_HERSHEY_SIMPLEX,
         0.6,
         Scalar::all(255.0),
-        1,
-        imgproc::LINE_AA,
-        false,
-    )
-    .map_err(cv(path))?;
+        path,
+    )?;
     Ok(view)
 }
