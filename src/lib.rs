@@ -29,6 +29,7 @@ pub mod error;
 pub mod model;
 pub mod report;
 pub mod synth;
+pub mod track;
 pub mod video;
 
 pub use error::{Error, Result};

@@ -398,40 +398,7 @@ pub fn frame_truth(
     }
 }
 
-/// Mean velocity of `centroids` (sampled at `fps`) over the whole gait cycles at
-/// `freq_hz` from t = 0, and its spread across cycles: `(v, v_std, cycles)`.
-pub fn cycle_velocity(
-    centroids: &[Point2<f64>],
-    fps: f64,
-    freq_hz: f64,
-) -> Option<(Vector2<f64>, Vector2<f64>, usize)> {
-    let duration = (centroids.len().checked_sub(1)?) as f64 / fps;
-    let cycles = (duration * freq_hz + 1e-9).floor() as usize;
-    if cycles == 0 {
-        return None;
-    }
-    let at = |t: f64| -> Point2<f64> {
-        let x = t * fps;
-        let i = (x.floor() as usize).min(centroids.len() - 1);
-        let j = (i + 1).min(centroids.len() - 1);
-        let f = x - i as f64;
-        Point2::from(centroids[i].coords * (1.0 - f) + centroids[j].coords * f)
-    };
-    let period = 1.0 / freq_hz;
-    let per_cycle: Vec<Vector2<f64>> = (0..cycles)
-        .map(|c| (at((c + 1) as f64 * period) - at(c as f64 * period)) / period)
-        .collect();
-    let mean = per_cycle.iter().fold(Vector2::zeros(), |a, v| a + v) / cycles as f64;
-    let var = per_cycle.iter().fold(Vector2::zeros(), |a, v| {
-        a + (v - mean).component_mul(&(v - mean))
-    });
-    let std = if cycles > 1 {
-        (var / (cycles - 1) as f64).map(f64::sqrt)
-    } else {
-        Vector2::zeros()
-    };
-    Some((mean, std, cycles))
-}
+pub use crate::track::motion::cycle_velocity;
 
 #[cfg(test)]
 mod tests {

@@ -1,0 +1,467 @@
+//! The body in 3D from one view: the robot's own kinematic model fitted to the bands
+//! seen in a frame.
+//!
+//! A band's image does not say how high it is. The body does: it is a chain of
+//! inextensible constant-curvature sections (`robot.toml`), so its shape has only
+//! `2 × sections` joint values and a rigid pose (6) — 14 unknowns for the paper's
+//! robot against 26 band coordinates — and it rests on the floor. Each frame we fit
+//! those unknowns by Levenberg–Marquardt to:
+//!
+//! - **the bands' image centres**, σ = [`PIXEL_SIGMA`]. A band is a ring round the
+//!   tube; the camera sees its near half, whose pixels' centre lies off the axis, by
+//!   `(π/4)·ρ` along the direction across the tube towards the camera (the centroid
+//!   of a half cylinder's projected area). The prediction includes that offset, and
+//!   the painted part of an end band (half of it lies beyond the body's end);
+//! - **the floor**: no skin point below z = 0 (σ = [`FLOOR_SIGMA_M`]) and the lowest
+//!   skin point on it (σ = [`REST_SIGMA_M`]): a body under gravity rests on the floor;
+//! - **a weak prior** towards the previous frame's fit, which only matters for parts
+//!   no band constrains (a band hidden for a few frames keeps its last shape).
+//!
+//! The pose is updated as `R·exp([ω]ₓ)` about the previous rotation, so the fit has
+//! no gimbal lock whatever the body's heading.
+
+use nalgebra::{DMatrix, DVector, IsometryMatrix3, Point2, Point3, Rotation3, Vector3};
+
+use crate::camera::Camera;
+use crate::model::kinematics::{RobotGeometry, RobotPose, SectionJoints};
+
+/// Standard deviation of a band centre in the image (px).
+pub const PIXEL_SIGMA: f64 = 0.5;
+/// Tolerance of skin below the floor (m).
+pub const FLOOR_SIGMA_M: f64 = 0.0005;
+/// Tolerance of the lowest skin point's height (m).
+pub const REST_SIGMA_M: f64 = 0.001;
+/// Spacing of the floor-constraint samples along the body (m).
+const FLOOR_SAMPLE_M: f64 = 0.02;
+/// Prior scales: joints (m), position (m), rotation (rad).
+const PRIOR_SCALES: [f64; 3] = [0.05, 1.0, 2.0];
+/// Centre of a half cylinder's projected area, in radii from the axis.
+const HALF_CYLINDER_CENTROID: f64 = std::f64::consts::FRAC_PI_4;
+
+/// The robot's shape and pose in the floor frame (metres).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyState {
+    /// Joints, one per section.
+    pub joints: Vec<SectionJoints>,
+    /// Base rotation (floor ← base).
+    pub rotation: Rotation3<f64>,
+    /// Base position.
+    pub position: Vector3<f64>,
+}
+
+impl BodyState {
+    /// The robot in this state.
+    pub fn pose(&self, geometry: RobotGeometry) -> RobotPose {
+        RobotPose::new(
+            geometry,
+            &self.joints,
+            IsometryMatrix3::from_parts(self.position.into(), self.rotation),
+        )
+    }
+
+    fn params(&self) -> usize {
+        2 * self.joints.len() + 6
+    }
+
+    /// The state moved by the parameter step `x` (joints, position, rotation vector).
+    fn stepped(&self, x: &DVector<f64>) -> BodyState {
+        let n = self.joints.len();
+        let joints = self
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| SectionJoints {
+                l1: j.l1 + x[2 * i],
+                l2: j.l2 + x[2 * i + 1],
+            })
+            .collect();
+        let p = 2 * n;
+        let omega = Vector3::new(x[p + 3], x[p + 4], x[p + 5]);
+        BodyState {
+            joints,
+            rotation: self.rotation * Rotation3::new(omega),
+            position: self.position + Vector3::new(x[p], x[p + 1], x[p + 2]),
+        }
+    }
+}
+
+/// How a fit runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitSettings {
+    /// Most Levenberg–Marquardt iterations.
+    pub iterations: usize,
+    /// Whether the floor constraints apply.
+    pub floor: bool,
+    /// Multiplies the prior's scales (larger: weaker prior).
+    pub prior_scale: f64,
+}
+
+impl Default for FitSettings {
+    fn default() -> Self {
+        FitSettings {
+            iterations: 30,
+            floor: true,
+            prior_scale: 1.0,
+        }
+    }
+}
+
+impl FitSettings {
+    /// For bending a straight start into place: no floor (a straight start pierces
+    /// it), a weak prior, more iterations.
+    pub fn from_scratch() -> Self {
+        FitSettings {
+            iterations: 100,
+            floor: false,
+            prior_scale: 20.0,
+        }
+    }
+}
+
+/// The fit of one frame.
+#[derive(Debug, Clone)]
+pub struct BodyFit {
+    /// The fitted state.
+    pub state: BodyState,
+    /// Image residual of each band used (px); `None` where no band was used.
+    pub residuals_px: Vec<Option<f64>>,
+    /// RMS of the used bands' residuals (px).
+    pub rms_px: f64,
+    /// Levenberg–Marquardt iterations.
+    pub iterations: usize,
+}
+
+/// What the fit needs: the robot, where its bands are, and the camera (metres).
+#[derive(Debug, Clone)]
+pub struct BodyModel {
+    /// The robot's dimensions (m).
+    pub geometry: RobotGeometry,
+    /// Arc length of each band's centre (m).
+    pub band_s: Vec<f64>,
+    /// Arc length of the centre of each band's painted part (m).
+    paint_s: Vec<f64>,
+    /// The calibrated camera, in metres.
+    pub camera: Camera,
+    floor_s: Vec<f64>,
+}
+
+impl BodyModel {
+    /// A model of `geometry` with bands of `width` at `band_s` (m), seen by `camera`
+    /// (metres).
+    pub fn new(geometry: RobotGeometry, band_s: Vec<f64>, width: f64, camera: Camera) -> Self {
+        let length = geometry.total_length();
+        let paint_s = band_s
+            .iter()
+            .map(|&s| {
+                let a = (s - width / 2.0).max(0.0);
+                let b = (s + width / 2.0).min(length);
+                (a + b) / 2.0
+            })
+            .collect();
+        let count = (length / FLOOR_SAMPLE_M).ceil() as usize;
+        let floor_s = (0..=count)
+            .map(|k| length * k as f64 / count as f64)
+            .collect();
+        BodyModel {
+            geometry,
+            band_s,
+            paint_s,
+            camera,
+            floor_s,
+        }
+    }
+
+    /// Where band `i`'s centre appears in the image for `pose`.
+    pub fn predict_band(&self, pose: &RobotPose, i: usize) -> Option<Point2<f64>> {
+        let frame = pose.frame_at_arc_length(self.paint_s[i]);
+        let axis = frame * Point3::origin();
+        let t = frame.rotation * Vector3::z();
+        let d = (self.camera.centre() - axis).normalize();
+        let across = d - t * d.dot(&t);
+        let offset = if across.norm() > 1e-9 {
+            across.normalize() * (HALF_CYLINDER_CENTROID * self.geometry.radius)
+        } else {
+            Vector3::zeros()
+        };
+        self.camera.project(&(axis + offset))
+    }
+
+    /// Band `i`'s neutral-axis point for `pose`.
+    pub fn band_point(&self, pose: &RobotPose, i: usize) -> Point3<f64> {
+        pose.frame_at_arc_length(self.band_s[i]) * Point3::origin()
+    }
+
+    /// Lowest skin height at each floor-constraint sample.
+    fn lowest_heights(&self, pose: &RobotPose) -> impl Iterator<Item = f64> + '_ {
+        let radius = self.geometry.radius;
+        let pose = pose.clone();
+        self.floor_s.iter().map(move |&s| {
+            let f = pose.frame_at_arc_length(s);
+            let tz = (f.rotation * Vector3::z()).z.clamp(-1.0, 1.0);
+            f.translation.vector.z - radius * (1.0 - tz * tz).sqrt()
+        })
+    }
+
+    fn residuals(
+        &self,
+        state: &BodyState,
+        step: &DVector<f64>,
+        observed: &[Option<Point2<f64>>],
+        settings: &FitSettings,
+    ) -> DVector<f64> {
+        let pose = state.pose(self.geometry);
+        let mut r = Vec::with_capacity(2 * observed.len() + self.floor_s.len() + 1 + step.len());
+        for (i, obs) in observed.iter().enumerate() {
+            if let Some(obs) = obs {
+                match self.predict_band(&pose, i) {
+                    Some(p) => {
+                        r.push((p.x - obs.x) / PIXEL_SIGMA);
+                        r.push((p.y - obs.y) / PIXEL_SIGMA);
+                    }
+                    None => {
+                        r.push(1e3);
+                        r.push(1e3);
+                    }
+                }
+            }
+        }
+        if settings.floor {
+            let mut lowest = f64::INFINITY;
+            for h in self.lowest_heights(&pose) {
+                r.push(h.min(0.0) / FLOOR_SIGMA_M);
+                lowest = lowest.min(h);
+            }
+            r.push(lowest / REST_SIGMA_M);
+        }
+        let n = state.joints.len();
+        for (k, x) in step.iter().enumerate() {
+            let scale = if k < 2 * n {
+                PRIOR_SCALES[0]
+            } else if k < 2 * n + 3 {
+                PRIOR_SCALES[1]
+            } else {
+                PRIOR_SCALES[2]
+            };
+            r.push(x / (scale * settings.prior_scale));
+        }
+        DVector::from_vec(r)
+    }
+
+    /// Fits the body to `observed` band centres (one entry per band, `None` where not
+    /// seen), starting from and regularised towards `start`.
+    pub fn fit(
+        &self,
+        start: &BodyState,
+        observed: &[Option<Point2<f64>>],
+        settings: &FitSettings,
+    ) -> BodyFit {
+        let max_iterations = settings.iterations;
+        let m = start.params();
+        // Parameters are the step from `start`; the prior pulls the step towards 0.
+        let mut x = DVector::zeros(m);
+        let eval = |x: &DVector<f64>| self.residuals(&start.stepped(x), x, observed, settings);
+        let mut r = eval(&x);
+        let mut cost = r.norm_squared();
+        let mut lambda = 1e-3;
+        let mut iterations = 0;
+        while iterations < max_iterations {
+            iterations += 1;
+            let mut jac = DMatrix::zeros(r.len(), m);
+            for k in 0..m {
+                let h = if k < m - 3 { 1e-7 } else { 1e-6 };
+                let mut xk = x.clone();
+                xk[k] += h;
+                let rk = eval(&xk);
+                jac.set_column(k, &((rk - &r) / h));
+            }
+            let a = jac.transpose() * &jac;
+            let g = jac.transpose() * &r;
+            let mut improved = false;
+            for _ in 0..8 {
+                let mut damped = a.clone();
+                for k in 0..m {
+                    damped[(k, k)] += lambda * a[(k, k)].max(1e-9);
+                }
+                let Some(chol) = damped.cholesky() else {
+                    lambda *= 10.0;
+                    continue;
+                };
+                let delta = chol.solve(&(-&g));
+                let x_new = &x + &delta;
+                let r_new = eval(&x_new);
+                let c_new = r_new.norm_squared();
+                if c_new.is_finite() && c_new < cost {
+                    let gain = cost - c_new;
+                    x = x_new;
+                    r = r_new;
+                    cost = c_new;
+                    lambda = (lambda / 3.0).max(1e-9);
+                    improved = true;
+                    if gain < 1e-9 * cost || cost < 1e-12 || delta.norm() < 1e-10 {
+                        iterations = max_iterations;
+                    }
+                    break;
+                }
+                lambda *= 4.0;
+            }
+            if !improved {
+                break;
+            }
+        }
+        let state = start.stepped(&x);
+        let pose = state.pose(self.geometry);
+        let residuals_px: Vec<Option<f64>> = observed
+            .iter()
+            .enumerate()
+            .map(|(i, obs)| {
+                let obs = obs.as_ref()?;
+                Some(
+                    self.predict_band(&pose, i)
+                        .map_or(1e3, |p| (p - obs).norm()),
+                )
+            })
+            .collect();
+        let used: Vec<f64> = residuals_px.iter().flatten().copied().collect();
+        let rms_px = if used.is_empty() {
+            f64::NAN
+        } else {
+            (used.iter().map(|e| e * e).sum::<f64>() / used.len() as f64).sqrt()
+        };
+        BodyFit {
+            state,
+            residuals_px,
+            rms_px,
+            iterations,
+        }
+    }
+
+    /// A straight body on the floor through band points seen on the floor: its base at
+    /// band `first` extrapolated to s = 0, heading to the next band point.
+    pub fn straight_start(&self, points: &[(usize, Point3<f64>)]) -> Option<BodyState> {
+        let (&(i0, p0), &(i1, p1)) = (points.first()?, points.get(1)?);
+        let mut heading = Vector3::new(p1.x - p0.x, p1.y - p0.y, 0.0);
+        if heading.norm() < 1e-9 || i1 <= i0 {
+            return None;
+        }
+        heading.normalize_mut();
+        let up = Vector3::z();
+        let y = heading.cross(&up);
+        let rotation =
+            Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[up, y, heading]));
+        let base = Point3::new(p0.x, p0.y, self.geometry.radius) - heading * self.band_s[i0];
+        Some(BodyState {
+            joints: vec![SectionJoints::default(); self.geometry.sections],
+            rotation,
+            position: base.coords,
+        })
+    }
+
+    /// Fits a body to bands seen in one frame with nothing to start from: a straight
+    /// body along the first bands, then the bands added a few at a time along the body
+    /// (a chain bends into place one section after another).
+    pub fn fit_from_scratch(
+        &self,
+        observed: &[Option<Point2<f64>>],
+        floor_points: &[(usize, Point3<f64>)],
+    ) -> Option<BodyFit> {
+        let mut state = self.straight_start(floor_points)?;
+        let n = observed.len();
+        let mut upto = 4;
+        loop {
+            let subset: Vec<Option<Point2<f64>>> = observed
+                .iter()
+                .enumerate()
+                .map(|(i, o)| if i < upto { *o } else { None })
+                .collect();
+            let f = self.fit(&state, &subset, &FitSettings::from_scratch());
+            state = f.state;
+            if upto >= n {
+                break;
+            }
+            upto = (upto + 3).min(n);
+        }
+        // Final polish with everything, restarting the prior from the last fit.
+        Some(self.fit(&state, observed, &FitSettings::default()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::CameraPlacement;
+    use crate::model::kinematics::base_frame;
+
+    pub(crate) fn test_camera(tilt_deg: f64) -> Camera {
+        let placement = CameraPlacement {
+            tilt: tilt_deg.to_radians(),
+            yaw: 0.2,
+            fov_horizontal: 60f64.to_radians(),
+            target: Point3::new(0.3, 0.2, 0.0),
+            distance: 3.0,
+        };
+        Camera::new(1280, 720, &placement, [0.0; 5])
+    }
+
+    fn model(tilt_deg: f64) -> BodyModel {
+        let g = RobotGeometry::srs4();
+        let s: Vec<f64> = (0..13).map(|k| k as f64 * 0.0925).collect();
+        BodyModel::new(g, s, 0.02, test_camera(tilt_deg))
+    }
+
+    /// A curved, partly lifted body resting on the floor.
+    fn truth_state(model: &BodyModel) -> BodyState {
+        let joints: Vec<SectionJoints> = [(1.2, 1.4), (1.8, -1.6), (0.9, 1.9), (1.5, -1.2)]
+            .iter()
+            .map(|&(phi, theta)| SectionJoints::from_bend(phi, theta, 0.013))
+            .collect();
+        let base = base_frame([0.1, -0.2, 0.0, 0.3, 1.5, 0.4]);
+        let mut state = BodyState {
+            joints,
+            rotation: base.rotation,
+            position: base.translation.vector,
+        };
+        // Put the lowest skin point on the floor.
+        let pose = state.pose(model.geometry);
+        let heights = crate::model::predict::BodySamples::of(&pose).lowest_heights(&Vector3::z());
+        let low = heights.iter().copied().fold(f64::INFINITY, f64::min);
+        state.position.z -= low;
+        state
+    }
+
+    #[test]
+    fn fit_recovers_a_lifted_body_from_its_bands() {
+        for tilt in [0.0, 30.0] {
+            let model = model(tilt);
+            let truth = truth_state(&model);
+            let pose = truth.pose(model.geometry);
+            let observed: Vec<Option<Point2<f64>>> =
+                (0..13).map(|i| model.predict_band(&pose, i)).collect();
+            // Start from the bands on the floor, as the tracker does.
+            let floor: Vec<(usize, Point3<f64>)> = observed
+                .iter()
+                .enumerate()
+                .filter_map(|(i, o)| Some((i, model.camera.pixel_to_plane(o.as_ref()?, 0.02)?)))
+                .collect();
+            let fit = model.fit_from_scratch(&observed, &floor).expect("fit");
+            let fitted = fit.state.pose(model.geometry);
+            let worst = (0..13)
+                .map(|i| (model.band_point(&fitted, i) - model.band_point(&pose, i)).norm())
+                .fold(0.0, f64::max);
+            let max_z = (0..13)
+                .map(|i| model.band_point(&pose, i).z)
+                .fold(0.0, f64::max);
+            #[allow(clippy::print_stderr)]
+            {
+                eprintln!(
+                    "tilt {tilt}: rms {:.4} px, worst band error {:.2} mm (highest band {:.0} mm), {} iterations",
+                    fit.rms_px,
+                    worst * 1e3,
+                    max_z * 1e3,
+                    fit.iterations
+                );
+            }
+            assert!(fit.rms_px < 0.01, "rms {}", fit.rms_px);
+            assert!(worst < 1e-3, "worst band error {worst} m");
+        }
+    }
+}

@@ -1,0 +1,342 @@
+//! Finding the skin bands by their colour.
+//!
+//! A pixel is *band-coloured* when its chromaticity `c = (r, g, b)/(r + g + b)` lies in
+//! a cone around the band colour's chromaticity, seen from grey `(⅓, ⅓, ⅓)`:
+//!
+//! - along the colour's direction `d = c_band − grey`, the pixel's share
+//!   `a = (c − grey)·d / |d|²` is at least [`MIN_SATURATION_SHARE`] (a pixel half
+//!   mixed with the grey skin or the carpet's faint tint does not count) and at most
+//!   [`MAX_SATURATION_SHARE`];
+//! - across it, `|c − grey − a·d| ≤ CONE_HALF_WIDTH · a·|d|` (the hue is the band's);
+//! - its brightness `r + g + b` is within a factor of [`BRIGHTNESS_FACTOR`] of the
+//!   band colour's, so shading on the round body and flicker, which scale all three
+//!   channels alike, keep a band's pixels while black noise does not.
+//!
+//! The test is tabulated once per colour on a 32-level grid of each channel (a
+//! 32 768-entry lookup table), so classifying a pixel costs one load.
+//!
+//! Two searches use it:
+//! - [`find_candidates`] labels band-coloured blobs on a half-size frame (for the first
+//!   frame, and whenever tracking is lost), keeping only blobs of a band's size;
+//! - [`refine_centre`] finds a band's sub-pixel centre in a full-resolution window
+//!   around a predicted position: the mean of the band-coloured pixels in a circle,
+//!   re-centred until it stops moving (a mean shift).
+
+use nalgebra::Point2;
+
+use crate::config::Rgb;
+use crate::video::Frame;
+
+/// Smallest share of the band colour's saturation a band pixel has.
+pub const MIN_SATURATION_SHARE: f64 = 0.4;
+/// Largest share (more saturated than the paint itself is not the paint).
+pub const MAX_SATURATION_SHARE: f64 = 1.8;
+/// Half-width of the hue cone, as a fraction of the pixel's saturation.
+pub const CONE_HALF_WIDTH: f64 = 0.35;
+/// Brightness range, as a factor either side of the band colour's brightness.
+pub const BRIGHTNESS_FACTOR: f64 = 4.0;
+
+/// Classes in a [`ColourTable`].
+pub const NONE: u8 = 0;
+
+/// Band-colour classes of every quantised sRGB colour.
+#[derive(Clone)]
+pub struct ColourTable {
+    table: Vec<u8>,
+}
+
+impl std::fmt::Debug for ColourTable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ColourTable").finish_non_exhaustive()
+    }
+}
+
+fn chroma(rgb: [f64; 3]) -> Option<[f64; 3]> {
+    let sum = rgb[0] + rgb[1] + rgb[2];
+    (sum > 0.0).then(|| rgb.map(|c| c / sum - 1.0 / 3.0))
+}
+
+/// How well `rgb` matches `target`: the saturation share `a`, if it is in the cone.
+fn cone_share(rgb: [f64; 3], target: [f64; 3]) -> Option<f64> {
+    let t_sum: f64 = target.iter().sum();
+    let sum: f64 = rgb.iter().sum();
+    let ratio = sum / t_sum.max(1.0);
+    if !(1.0 / BRIGHTNESS_FACTOR..=BRIGHTNESS_FACTOR).contains(&ratio) {
+        return None;
+    }
+    let d = chroma(target)?;
+    let c = chroma(rgb)?;
+    let dd: f64 = d.iter().map(|x| x * x).sum();
+    if dd < 1e-6 {
+        return None;
+    }
+    let a = (c[0] * d[0] + c[1] * d[1] + c[2] * d[2]) / dd;
+    if !(MIN_SATURATION_SHARE..=MAX_SATURATION_SHARE).contains(&a) {
+        return None;
+    }
+    let perp: f64 = (0..3)
+        .map(|k| (c[k] - a * d[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    (perp <= CONE_HALF_WIDTH * a * dd.sqrt()).then_some(a)
+}
+
+impl ColourTable {
+    /// A table for `colours`: class `k + 1` is `colours[k]`; a colour in two cones
+    /// gets the one it matches best.
+    pub fn new(colours: &[Rgb]) -> ColourTable {
+        let mut table = vec![NONE; 1 << 15];
+        for (index, slot) in table.iter_mut().enumerate() {
+            let level = |shift: usize| ((index >> shift) & 31) as f64 * 8.0 + 3.5;
+            let rgb = [level(10), level(5), level(0)];
+            let mut best: Option<(f64, u8)> = None;
+            for (k, colour) in colours.iter().enumerate() {
+                let target = colour.0.map(f64::from);
+                if let Some(a) = cone_share(rgb, target) {
+                    let score = (a - 1.0).abs();
+                    if best.is_none_or(|(s, _)| score < s) {
+                        best = Some((score, k as u8 + 1));
+                    }
+                }
+            }
+            *slot = best.map_or(NONE, |(_, class)| class);
+        }
+        ColourTable { table }
+    }
+
+    /// The class of a BGR pixel.
+    #[inline]
+    pub fn class_bgr(&self, bgr: &[u8]) -> u8 {
+        let index =
+            ((bgr[2] as usize >> 3) << 10) | ((bgr[1] as usize >> 3) << 5) | (bgr[0] as usize >> 3);
+        self.table[index]
+    }
+
+    /// Share of `frame`'s pixels of class `class`.
+    pub fn share(&self, frame: &Frame, class: u8) -> f64 {
+        let n = frame
+            .bgr
+            .chunks_exact(3)
+            .step_by(7)
+            .filter(|p| self.class_bgr(p) == class)
+            .count();
+        n as f64 * 7.0 / (frame.width as f64 * frame.height as f64).max(1.0)
+    }
+}
+
+/// A blob of band colour.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// Its class in the [`ColourTable`].
+    pub class: u8,
+    /// Its centre (full-resolution pixels).
+    pub centre: Point2<f64>,
+    /// Its area in full-resolution pixels.
+    pub area_px: f64,
+}
+
+/// Band-coloured blobs of `frame`, found on a half-size image (each half-size pixel
+/// the mean of 2 × 2): pixels of one class closer than 2 half-size pixels join one
+/// blob (a band broken by shading stays one), blobs of `min_area_px..=max_area_px`
+/// full-resolution pixels are kept.
+pub fn find_candidates(
+    frame: &Frame,
+    table: &ColourTable,
+    min_area_px: f64,
+    max_area_px: f64,
+) -> Vec<Candidate> {
+    let (w, h) = (frame.width as usize / 2, frame.height as usize / 2);
+    let fw = frame.width as usize;
+    let mut class = vec![NONE; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut sum = [0u32; 3];
+            for (dy, dx) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                let p = ((2 * y + dy) * fw + 2 * x + dx) * 3;
+                for c in 0..3 {
+                    sum[c] += frame.bgr[p + c] as u32;
+                }
+            }
+            let mean = sum.map(|s| (s / 4) as u8);
+            class[y * w + x] = table.class_bgr(&mean);
+        }
+    }
+    let mut label = vec![u32::MAX; w * h];
+    let mut found = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if class[start] == NONE || label[start] != u32::MAX {
+            continue;
+        }
+        let k = class[start];
+        let id = found.len() as u32;
+        label[start] = id;
+        stack.push(start);
+        let (mut n, mut su, mut sv) = (0usize, 0.0, 0.0);
+        while let Some(p) = stack.pop() {
+            let (x, y) = ((p % w) as i64, (p / w) as i64);
+            n += 1;
+            su += x as f64;
+            sv += y as f64;
+            for dy in -2..=2i64 {
+                for dx in -2..=2i64 {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                        continue;
+                    }
+                    let q = ny as usize * w + nx as usize;
+                    if class[q] == k && label[q] == u32::MAX {
+                        label[q] = id;
+                        stack.push(q);
+                    }
+                }
+            }
+        }
+        // A half-size pixel (x, y) covers full-resolution pixels 2x, 2x + 1.
+        found.push(Candidate {
+            class: k,
+            centre: Point2::new(2.0 * su / n as f64 + 0.5, 2.0 * sv / n as f64 + 0.5),
+            area_px: 4.0 * n as f64,
+        });
+    }
+    found.retain(|c| (min_area_px..=max_area_px).contains(&c.area_px));
+    found
+}
+
+/// A band's centre found near a prediction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refined {
+    /// Mean of the band's pixels in the window (full-resolution pixels).
+    pub centre: Point2<f64>,
+    /// Number of band pixels in the window.
+    pub pixels: usize,
+}
+
+/// Mean of the pixels of class `class` within `radius` of `start`, re-centred on it
+/// until it moves less than 0.02 px (at most 6 times); `None` with fewer than
+/// `min_pixels` such pixels.
+pub fn refine_centre(
+    frame: &Frame,
+    table: &ColourTable,
+    class: u8,
+    start: Point2<f64>,
+    radius: f64,
+    min_pixels: usize,
+) -> Option<Refined> {
+    let (w, h) = (frame.width as i64, frame.height as i64);
+    let mut centre = start;
+    let mut last = None;
+    let r2 = radius * radius;
+    for _ in 0..6 {
+        if !(centre.x.is_finite() && centre.y.is_finite()) {
+            return None;
+        }
+        let (u0, u1) = (
+            ((centre.x - radius).floor() as i64).max(0),
+            ((centre.x + radius).ceil() as i64).min(w - 1),
+        );
+        let (v0, v1) = (
+            ((centre.y - radius).floor() as i64).max(0),
+            ((centre.y + radius).ceil() as i64).min(h - 1),
+        );
+        let (mut n, mut su, mut sv) = (0usize, 0.0, 0.0);
+        for v in v0..=v1 {
+            let dv = v as f64 - centre.y;
+            let row = (v * w) as usize;
+            for u in u0..=u1 {
+                let du = u as f64 - centre.x;
+                if du * du + dv * dv > r2 {
+                    continue;
+                }
+                let p = (row + u as usize) * 3;
+                if table.class_bgr(&frame.bgr[p..p + 3]) == class {
+                    n += 1;
+                    su += u as f64;
+                    sv += v as f64;
+                }
+            }
+        }
+        if n < min_pixels.max(1) {
+            return None;
+        }
+        let next = Point2::new(su / n as f64, sv / n as f64);
+        let moved = (next - centre).norm();
+        centre = next;
+        last = Some(Refined { centre, pixels: n });
+        if moved < 0.02 {
+            break;
+        }
+    }
+    last
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const YELLOW: Rgb = Rgb([242, 194, 0]);
+    const RED: Rgb = Rgb([216, 30, 30]);
+
+    fn bgr(rgb: [u8; 3]) -> [u8; 3] {
+        [rgb[2], rgb[1], rgb[0]]
+    }
+
+    #[test]
+    fn classes_follow_hue_not_brightness() {
+        let table = ColourTable::new(&[YELLOW, RED]);
+        // Shaded and lit band colours keep their class.
+        for scale in [0.35, 0.6, 1.0] {
+            let y = YELLOW.0.map(|c| (c as f64 * scale) as u8);
+            assert_eq!(table.class_bgr(&bgr(y)), 1, "yellow at {scale}");
+            let r = RED.0.map(|c| (c as f64 * scale) as u8);
+            assert_eq!(table.class_bgr(&bgr(r)), 2, "red at {scale}");
+        }
+        // Samples from the sample clip: red band, carpet, grey skin, blue block.
+        assert_eq!(table.class_bgr(&bgr([0xb8, 0x11, 0x15])), 2);
+        assert_eq!(table.class_bgr(&bgr([0xdb, 0xbc, 0x0c])), 1);
+        for other in [
+            [0x90, 0x85, 0x74],
+            [0x39, 0x39, 0x39],
+            [30, 75, 210],
+            [0, 0, 0],
+        ] {
+            assert_eq!(table.class_bgr(&bgr(other)), NONE, "{other:?}");
+        }
+    }
+
+    fn disc_frame(centre: Point2<f64>, radius: f64) -> Frame {
+        let (w, h) = (80u32, 60u32);
+        let mut bgr_data = vec![0u8; (w * h * 3) as usize];
+        for v in 0..h {
+            for u in 0..w {
+                let inside = (u as f64 - centre.x).hypot(v as f64 - centre.y) <= radius;
+                let colour = if inside {
+                    bgr(YELLOW.0)
+                } else {
+                    [0x74, 0x85, 0x90]
+                };
+                let p = ((v * w + u) * 3) as usize;
+                bgr_data[p..p + 3].copy_from_slice(&colour);
+            }
+        }
+        Frame {
+            width: w,
+            height: h,
+            bgr: bgr_data,
+        }
+    }
+
+    #[test]
+    fn mean_shift_finds_a_disc_from_a_poor_start() {
+        let centre = Point2::new(40.3, 25.6);
+        let frame = disc_frame(centre, 5.0);
+        let table = ColourTable::new(&[YELLOW]);
+        let found = refine_centre(&frame, &table, 1, Point2::new(45.0, 29.0), 10.0, 5);
+        let found = found.expect("disc found");
+        assert!((found.centre - centre).norm() < 0.2, "{:?}", found.centre);
+        assert!(refine_centre(&frame, &table, 1, Point2::new(5.0, 5.0), 6.0, 5).is_none());
+        let blobs = find_candidates(&frame, &table, 10.0, 500.0);
+        assert_eq!(blobs.len(), 1);
+        assert!((blobs[0].centre - centre).norm() < 1.0, "{:?}", blobs[0]);
+    }
+}

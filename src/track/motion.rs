@@ -1,0 +1,229 @@
+//! Motion: gaps bridged, velocities smoothed, the gait frequency, and the travelling
+//! velocity over whole gait cycles.
+//!
+//! - **Smoothed velocity** ([`savitzky_golay_velocity`]): the derivative of a
+//!   quadratic fitted by least squares to a centred window of frames (Savitzky–Golay,
+//!   order 2); at the clip's ends the window is shifted inside the clip.
+//! - **Gait frequency** ([`estimate_frequency`]): the shape of a gait repeats once
+//!   per cycle, so the mean squared difference of the body's joint values between
+//!   frames `k` apart, `D(k)`, dips to near zero at the period. The first lag at which
+//!   `D` has a local minimum below [`PERIOD_DIP`] of its mean is the period, refined
+//!   by a parabola through its neighbours and by the dips at its multiples.
+//! - **Travelling velocity** ([`cycle_velocity`]): the centroid's displacement over
+//!   each whole gait cycle from the first frame, divided by the period; the mean over
+//!   cycles and its standard deviation across them (PRODUCT.md).
+
+use nalgebra::{Point2, Vector2};
+
+/// A lag is a period only if `D` there is below this share of `D`'s mean.
+pub const PERIOD_DIP: f64 = 0.25;
+
+/// Mean velocity of `centroids` (sampled at `fps`) over the whole gait cycles at
+/// `freq_hz` from t = 0, and its spread across cycles: `(v, v_std, cycles)`.
+pub fn cycle_velocity(
+    centroids: &[Point2<f64>],
+    fps: f64,
+    freq_hz: f64,
+) -> Option<(Vector2<f64>, Vector2<f64>, usize)> {
+    let duration = (centroids.len().checked_sub(1)?) as f64 / fps;
+    let cycles = (duration * freq_hz + 1e-9).floor() as usize;
+    if cycles == 0 {
+        return None;
+    }
+    let at = |t: f64| -> Point2<f64> {
+        let x = t * fps;
+        let i = (x.floor() as usize).min(centroids.len() - 1);
+        let j = (i + 1).min(centroids.len() - 1);
+        let f = x - i as f64;
+        Point2::from(centroids[i].coords * (1.0 - f) + centroids[j].coords * f)
+    };
+    let period = 1.0 / freq_hz;
+    let per_cycle: Vec<Vector2<f64>> = (0..cycles)
+        .map(|c| (at((c + 1) as f64 * period) - at(c as f64 * period)) / period)
+        .collect();
+    let mean = per_cycle.iter().fold(Vector2::zeros(), |a, v| a + v) / cycles as f64;
+    let var = per_cycle.iter().fold(Vector2::zeros(), |a, v| {
+        a + (v - mean).component_mul(&(v - mean))
+    });
+    let std = if cycles > 1 {
+        (var / (cycles - 1) as f64).map(f64::sqrt)
+    } else {
+        Vector2::zeros()
+    };
+    Some((mean, std, cycles))
+}
+
+/// `values` with every `None` replaced by linear interpolation between its nearest
+/// known neighbours (held constant beyond the first and last known); `None` if no
+/// value is known.
+pub fn fill_gaps<T: Copy>(values: &[Option<T>], lerp: impl Fn(T, T, f64) -> T) -> Option<Vec<T>> {
+    let known: Vec<usize> = (0..values.len()).filter(|&i| values[i].is_some()).collect();
+    let (&first, &last) = (known.first()?, known.last()?);
+    let mut out = Vec::with_capacity(values.len());
+    let mut next = 0;
+    for i in 0..values.len() {
+        if let Some(v) = values[i] {
+            out.push(v);
+            continue;
+        }
+        while next < known.len() && known[next] < i {
+            next += 1;
+        }
+        let value = if i < first {
+            values[first]
+        } else if i > last {
+            values[last]
+        } else {
+            let (a, b) = (known[next - 1], known[next]);
+            values[a]
+                .zip(values[b])
+                .map(|(va, vb)| lerp(va, vb, (i - a) as f64 / (b - a) as f64))
+        };
+        out.extend(value);
+    }
+    Some(out)
+}
+
+/// Savitzky–Golay (order 2) derivative of `values` sampled at `fps`, over windows of
+/// `window` samples (made odd, at least 5, at most the series); per second.
+pub fn savitzky_golay_velocity(values: &[f64], fps: f64, window: usize) -> Vec<f64> {
+    let n = values.len();
+    if n < 3 {
+        return vec![0.0; n];
+    }
+    let mut w = window.max(5) | 1;
+    if w > n {
+        w = if n % 2 == 1 { n } else { n - 1 };
+    }
+    let half = w / 2;
+    (0..n)
+        .map(|i| {
+            let start = i.saturating_sub(half).min(n - w);
+            // Least-squares quadratic in x = j - i; its slope at x = 0.
+            let (mut s, mut m) = ([0.0f64; 5], [0.0f64; 3]);
+            for j in start..start + w {
+                let x = j as f64 - i as f64;
+                let mut p = 1.0;
+                for k in 0..5 {
+                    s[k] += p;
+                    if k < 3 {
+                        m[k] += p * values[j];
+                    }
+                    p *= x;
+                }
+            }
+            let a = nalgebra::Matrix3::new(s[0], s[1], s[2], s[1], s[2], s[3], s[2], s[3], s[4]);
+            let b = nalgebra::Vector3::new(m[0], m[1], m[2]);
+            a.lu().solve(&b).map_or(0.0, |c| c[1] * fps)
+        })
+        .collect()
+}
+
+/// The gait frequency (Hz) of a periodic shape signal sampled at `fps` (one vector of
+/// values per frame); `None` when no period shows up at least 1.5 times in the clip.
+pub fn estimate_frequency(signal: &[Vec<f64>], fps: f64) -> Option<f64> {
+    let n = signal.len();
+    let max_lag = (n as f64 / 1.5) as usize;
+    if max_lag < 4 {
+        return None;
+    }
+    let d: Vec<f64> = (0..=max_lag)
+        .map(|k| {
+            let pairs = n - k;
+            let sum: f64 = (0..pairs)
+                .map(|t| {
+                    signal[t]
+                        .iter()
+                        .zip(&signal[t + k])
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum::<f64>()
+                })
+                .sum();
+            sum / pairs.max(1) as f64
+        })
+        .collect();
+    let mean = d[1..].iter().sum::<f64>() / max_lag as f64;
+    if !(mean > 0.0) {
+        return None;
+    }
+    let dip = |k: usize| d[k] < d[k - 1] && d[k] <= d[k + 1] && d[k] < PERIOD_DIP * mean;
+    let refine = |k: usize| {
+        let (a, b, c) = (d[k - 1], d[k], d[k + 1]);
+        let den = a - 2.0 * b + c;
+        let shift = if den > 0.0 { 0.5 * (a - c) / den } else { 0.0 };
+        k as f64 + shift.clamp(-0.5, 0.5)
+    };
+    let first = (2..max_lag).find(|&k| dip(k))?;
+    let mut period = refine(first);
+    // Dips at multiples of the period sharpen it: fit lag = m · period.
+    let (mut num, mut den) = (period, 1.0);
+    for m in 2..=(max_lag as f64 / period) as usize {
+        let guess = (m as f64 * period).round() as usize;
+        let best = (guess.saturating_sub(2).max(2)..=(guess + 2).min(max_lag - 1))
+            .filter(|&k| dip(k))
+            .min_by(|&a, &b| d[a].total_cmp(&d[b]));
+        if let Some(k) = best {
+            num += refine(k) * m as f64;
+            den += (m * m) as f64;
+        }
+    }
+    period = num / den;
+    Some(fps / period)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn savitzky_golay_is_exact_on_quadratics() {
+        let fps = 30.0;
+        let x: Vec<f64> = (0..40)
+            .map(|i| {
+                let t = i as f64 / fps;
+                1.0 + 2.0 * t - 3.0 * t * t
+            })
+            .collect();
+        let v = savitzky_golay_velocity(&x, fps, 9);
+        for (i, vi) in v.iter().enumerate() {
+            let t = i as f64 / fps;
+            assert!((vi - (2.0 - 6.0 * t)).abs() < 1e-9, "{i}: {vi}");
+        }
+    }
+
+    #[test]
+    fn frequency_of_a_periodic_shape() {
+        let fps = 30.0;
+        for freq in [0.5, 0.8, 1.0, 1.25] {
+            let signal: Vec<Vec<f64>> = (0..180)
+                .map(|i| {
+                    let p = std::f64::consts::TAU * freq * i as f64 / fps;
+                    vec![p.sin(), (2.0 * p).cos() * 0.3, (p + 1.0).sin()]
+                })
+                .collect();
+            let f = estimate_frequency(&signal, fps).expect("a period");
+            assert!((f - freq).abs() / freq < 0.003, "{freq}: {f}");
+        }
+        let flat = vec![vec![1.0, 2.0]; 100];
+        assert_eq!(estimate_frequency(&flat, fps), None);
+    }
+
+    #[test]
+    fn gaps_are_bridged_linearly() {
+        let v = [None, Some(1.0), None, None, Some(4.0), None];
+        let filled = fill_gaps(&v, |a, b, f| a + (b - a) * f).expect("filled");
+        assert_eq!(filled, vec![1.0, 1.0, 2.0, 3.0, 4.0, 4.0]);
+        assert!(fill_gaps::<f64>(&[None, None], |a, _, _| a).is_none());
+    }
+
+    #[test]
+    fn cycle_velocity_of_uniform_motion() {
+        let c: Vec<Point2<f64>> = (0..=90)
+            .map(|i| Point2::new(0.1 * i as f64, -0.05 * i as f64))
+            .collect();
+        let (v, std, cycles) = cycle_velocity(&c, 30.0, 1.0).expect("cycles");
+        assert_eq!(cycles, 3);
+        assert!((v - Vector2::new(3.0, -1.5)).norm() < 1e-9);
+        assert!(std.norm() < 1e-9);
+    }
+}
