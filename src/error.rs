@@ -78,6 +78,10 @@ pub enum Error {
     #[error("calibration: {0}")]
     Calibration(String),
 
+    /// The bands could not be tracked (none found, too few, ...).
+    #[error("tracking: {0}")]
+    Tracking(String),
+
     /// The gait model could not produce a result (e.g. a degenerate body shape).
     #[error("gait model: {0}")]
     Model(String),
@@ -105,7 +109,7 @@ impl Error {
             | Error::Video { .. }
             | Error::Write { .. }
             | Error::NotImplemented(_) => 2,
-            Error::Model(_) | Error::Calibration(_) => 1,
+            Error::Model(_) | Error::Calibration(_) | Error::Tracking(_) => 1,
         }
     }
 }

@@ -30,6 +30,7 @@ pub mod model;
 pub mod report;
 pub mod synth;
 pub mod track;
+pub mod trial;
 pub mod video;
 
 pub use error::{Error, Result};

@@ -94,6 +94,10 @@ pub struct FitSettings {
     pub floor: bool,
     /// Multiplies the prior's scales (larger: weaker prior).
     pub prior_scale: f64,
+    /// If set, band heights are pulled towards the skin radius with this standard
+    /// deviation (m): a snake lies mostly on the floor, which picks the right one of
+    /// the mirror-image shapes a single view allows when starting from nothing.
+    pub height_prior_m: Option<f64>,
 }
 
 impl Default for FitSettings {
@@ -102,6 +106,7 @@ impl Default for FitSettings {
             iterations: 30,
             floor: true,
             prior_scale: 1.0,
+            height_prior_m: None,
         }
     }
 }
@@ -114,6 +119,7 @@ impl FitSettings {
             iterations: 100,
             floor: false,
             prior_scale: 20.0,
+            height_prior_m: Some(0.03),
         }
     }
 }
@@ -138,8 +144,8 @@ pub struct BodyModel {
     pub geometry: RobotGeometry,
     /// Arc length of each band's centre (m).
     pub band_s: Vec<f64>,
-    /// Arc length of the centre of each band's painted part (m).
-    paint_s: Vec<f64>,
+    /// Each band's painted part `(from, to)` in arc length (m).
+    paint: Vec<(f64, f64)>,
     /// The calibrated camera, in metres.
     pub camera: Camera,
     floor_s: Vec<f64>,
@@ -150,13 +156,9 @@ impl BodyModel {
     /// (metres).
     pub fn new(geometry: RobotGeometry, band_s: Vec<f64>, width: f64, camera: Camera) -> Self {
         let length = geometry.total_length();
-        let paint_s = band_s
+        let paint = band_s
             .iter()
-            .map(|&s| {
-                let a = (s - width / 2.0).max(0.0);
-                let b = (s + width / 2.0).min(length);
-                (a + b) / 2.0
-            })
+            .map(|&s| ((s - width / 2.0).max(0.0), (s + width / 2.0).min(length)))
             .collect();
         let count = (length / FLOOR_SAMPLE_M).ceil() as usize;
         let floor_s = (0..=count)
@@ -165,25 +167,53 @@ impl BodyModel {
         BodyModel {
             geometry,
             band_s,
-            paint_s,
+            paint,
             camera,
             floor_s,
         }
     }
 
-    /// Where band `i`'s centre appears in the image for `pose`.
+    /// Where band `i`'s centre appears in the image for `pose`: the centre of the
+    /// projected area of its visible half ring and, for a band at an end of the body,
+    /// of the end cap painted with it, where the camera sees the cap.
     pub fn predict_band(&self, pose: &RobotPose, i: usize) -> Option<Point2<f64>> {
-        let frame = pose.frame_at_arc_length(self.paint_s[i]);
+        let (a, b) = self.paint[i];
+        let radius = self.geometry.radius;
+        let eye = self.camera.centre();
+        let frame = pose.frame_at_arc_length((a + b) / 2.0);
         let axis = frame * Point3::origin();
         let t = frame.rotation * Vector3::z();
-        let d = (self.camera.centre() - axis).normalize();
+        let d = (eye - axis).normalize();
         let across = d - t * d.dot(&t);
-        let offset = if across.norm() > 1e-9 {
-            across.normalize() * (HALF_CYLINDER_CENTROID * self.geometry.radius)
+        let sin = across.norm();
+        let ring = if sin > 1e-9 {
+            axis + across * (HALF_CYLINDER_CENTROID * radius / sin)
         } else {
-            Vector3::zeros()
+            axis
         };
-        self.camera.project(&(axis + offset))
+        let mut weight = 2.0 * radius * (b - a) * sin;
+        let mut centre = ring.coords * weight;
+        let length = self.geometry.total_length();
+        for (end, outward) in [(0.0, -1.0), (length, 1.0)] {
+            if (a - end).abs() > 1e-9 && (b - end).abs() > 1e-9 {
+                continue;
+            }
+            let f = pose.frame_at_arc_length(end);
+            let c = f * Point3::origin();
+            let n = f.rotation * Vector3::z() * outward;
+            let facing = n.dot(&(eye - c).normalize());
+            if facing > 0.0 {
+                let w = std::f64::consts::PI * radius * radius * facing;
+                centre += c.coords * w;
+                weight += w;
+            }
+        }
+        let point = if weight > 0.0 {
+            Point3::from(centre / weight)
+        } else {
+            axis
+        };
+        self.camera.project(&point)
     }
 
     /// Band `i`'s neutral-axis point for `pose`.
@@ -223,6 +253,12 @@ impl BodyModel {
                         r.push(1e3);
                     }
                 }
+            }
+        }
+        if let Some(sigma) = settings.height_prior_m {
+            for i in (0..self.band_s.len()).filter(|&i| observed[i].is_some()) {
+                let z = self.band_point(&pose, i).z;
+                r.push((z - self.geometry.radius) / sigma);
             }
         }
         if settings.floor {
@@ -374,6 +410,7 @@ impl BodyModel {
                 .map(|(i, o)| if i < upto { *o } else { None })
                 .collect();
             let f = self.fit(&state, &subset, &FitSettings::from_scratch());
+            eprintln!("  upto {upto}: rms {:.3} it {}", f.rms_px, f.iterations);
             state = f.state;
             if upto >= n {
                 break;
@@ -386,12 +423,12 @@ impl BodyModel {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::camera::CameraPlacement;
     use crate::model::kinematics::base_frame;
 
-    pub(crate) fn test_camera(tilt_deg: f64) -> Camera {
+    pub fn test_camera(tilt_deg: f64) -> Camera {
         let placement = CameraPlacement {
             tilt: tilt_deg.to_radians(),
             yaw: 0.2,
@@ -402,14 +439,14 @@ mod tests {
         Camera::new(1280, 720, &placement, [0.0; 5])
     }
 
-    fn model(tilt_deg: f64) -> BodyModel {
+    pub fn model(tilt_deg: f64) -> BodyModel {
         let g = RobotGeometry::srs4();
         let s: Vec<f64> = (0..13).map(|k| k as f64 * 0.0925).collect();
         BodyModel::new(g, s, 0.02, test_camera(tilt_deg))
     }
 
     /// A curved, partly lifted body resting on the floor.
-    fn truth_state(model: &BodyModel) -> BodyState {
+    pub fn truth_state(model: &BodyModel) -> BodyState {
         let joints: Vec<SectionJoints> = [(1.2, 1.4), (1.8, -1.6), (0.9, 1.9), (1.5, -1.2)]
             .iter()
             .map(|&(phi, theta)| SectionJoints::from_bend(phi, theta, 0.013))

@@ -3,3 +3,611 @@
 pub mod body;
 pub mod colour;
 pub mod motion;
+
+use std::path::Path;
+use std::sync::mpsc;
+
+use nalgebra::{Point2, Point3, Vector3};
+
+use crate::calibration::FloorCalibration;
+use crate::camera::Camera;
+use crate::config::{Rgb, RobotSpec};
+use crate::error::{Error, Result};
+use crate::model::kinematics::SectionJoints;
+use crate::model::predict::{self, BodySamples};
+use crate::video::{Frame, FrameSource};
+
+use body::{BodyFit, BodyModel, BodyState, FitSettings};
+use colour::ColourTable;
+
+/// Frames a band may go unseen and still be reported (its position from the body
+/// fit, status `interpolated`); longer gaps are left out and reported.
+pub const MAX_BRIDGE_FRAMES: usize = 15;
+/// A band whose centre is further than this from the fitted body is dropped (px).
+pub const OUTLIER_PX: f64 = 3.0;
+/// A frame's fit with a larger RMS residual is not used (px).
+pub const MAX_FIT_RMS_PX: f64 = 1.5;
+/// Fewest bands seen to fit the body in a frame.
+pub const MIN_BANDS: usize = 6;
+/// Contact tolerance: skin within this of the floor touches it (m), as the model.
+pub const CONTACT_TOLERANCE_M: f64 = predict::DEFAULT_TOLERANCE_M;
+
+/// Settings of a tracking run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TrackOptions {
+    /// Frame rate to use instead of the container's.
+    pub fps: Option<f64>,
+    /// First time to process (s).
+    pub start_s: Option<f64>,
+    /// Last time to process (s).
+    pub end_s: Option<f64>,
+}
+
+/// How a band's position in a frame was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BandStatus {
+    /// Seen in this frame.
+    Detected,
+    /// Not seen; placed by the body fitted to the other bands.
+    Interpolated,
+}
+
+impl BandStatus {
+    /// The name in `tracks.csv`.
+    pub fn name(self) -> &'static str {
+        match self {
+            BandStatus::Detected => "detected",
+            BandStatus::Interpolated => "interpolated",
+        }
+    }
+}
+
+/// One band in one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BandTrack {
+    /// Its centre in the image: measured, or (interpolated) predicted by the fit.
+    pub pixel: Point2<f64>,
+    /// Its neutral-axis point in the floor frame (floor units).
+    pub floor: Point3<f64>,
+    /// How it was obtained.
+    pub status: BandStatus,
+    /// Whether its skin touches the floor.
+    pub contact: bool,
+}
+
+/// Everything measured in one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameTrack {
+    /// Frame index in the video.
+    pub frame: u64,
+    /// `frame / fps` (s).
+    pub time_s: f64,
+    /// One entry per band; `None` for a band not seen for too long, or a frame whose
+    /// fit failed.
+    pub bands: Vec<Option<BandTrack>>,
+    /// Mean of all bands' (x, y) (floor units), from the fitted body where a band is
+    /// unseen; `None` if the fit failed.
+    pub centroid: Option<Point2<f64>>,
+    /// Number of separate stretches of skin on the floor; `None` if the fit failed.
+    pub contacts: Option<usize>,
+    /// The fitted joints (for the gait frequency).
+    pub joints: Option<Vec<SectionJoints>>,
+    /// RMS image residual of the body fit (px).
+    pub fit_rms_px: Option<f64>,
+}
+
+/// Follows the bands from frame to frame.
+pub struct Tracker {
+    model: BodyModel,
+    table: ColourTable,
+    classes: Vec<u8>,
+    units_per_metre: f64,
+    state: Option<BodyState>,
+    predicted: Vec<Option<Point2<f64>>>,
+    previous: Vec<Option<Point2<f64>>>,
+    unseen: Vec<usize>,
+    focal_px: f64,
+    band_area_m2: f64,
+    /// Frames the tracker had to start over.
+    pub restarts: usize,
+}
+
+impl std::fmt::Debug for Tracker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Tracker")
+            .field("restarts", &self.restarts)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The bands' colours of `robot`: `(band colour, first colour)`.
+pub fn band_colours(robot: &RobotSpec) -> (Rgb, Option<Rgb>) {
+    let parse = |s: &str| Rgb::parse(s).unwrap_or(Rgb([255, 255, 255]));
+    (
+        parse(&robot.markers.color),
+        robot.markers.first_color.as_deref().map(parse),
+    )
+}
+
+/// The calibrated camera with lengths in metres.
+pub fn camera_in_metres(camera: &Camera, metres_per_unit: f64) -> Camera {
+    Camera {
+        translation: camera.translation * metres_per_unit,
+        ..camera.clone()
+    }
+}
+
+impl Tracker {
+    /// A tracker for `robot` seen by the calibrated camera.
+    pub fn new(robot: &RobotSpec, calibration: &FloorCalibration, metres_per_unit: f64) -> Result<Self> {
+        let camera = calibration.camera.as_ref().ok_or_else(|| {
+            Error::InvalidArgument {
+                flag: "--calib".into(),
+                message: "the calibration found no camera pose (the view is too close to straight down to estimate the focal length); give [camera] focal_px in floor.toml so bands above the floor can be placed".into(),
+            }
+        })?;
+        let camera = camera_in_metres(&camera.model, metres_per_unit);
+        let m = robot.units.metres();
+        let band_s: Vec<f64> = robot.markers.positions.iter().map(|s| s * m).collect();
+        let width = robot.markers.width * m;
+        let (colour, first) = band_colours(robot);
+        let mut palette = vec![colour];
+        palette.extend(first);
+        let table = ColourTable::new(&palette);
+        let classes = (0..band_s.len())
+            .map(|i| if i == 0 && first.is_some() { 2 } else { 1 })
+            .collect();
+        let n = band_s.len();
+        let geometry = robot.geometry();
+        let band_area_m2 = 2.0 * geometry.radius * width;
+        let focal_px = camera.k[(0, 0)];
+        Ok(Tracker {
+            model: BodyModel::new(geometry, band_s, width, camera),
+            table,
+            classes,
+            units_per_metre: 1.0 / metres_per_unit,
+            state: None,
+            predicted: vec![None; n],
+            previous: vec![None; n],
+            unseen: vec![usize::MAX / 2; n],
+            focal_px,
+            band_area_m2,
+            restarts: 0,
+        })
+    }
+
+    /// The body model (metres).
+    pub fn model(&self) -> &BodyModel {
+        &self.model
+    }
+
+    /// The colour table.
+    pub fn table(&self) -> &ColourTable {
+        &self.table
+    }
+
+    /// Pixels per metre at a floor point seen at `pixel`.
+    fn scale_at(&self, pixel: &Point2<f64>) -> f64 {
+        let cam = &self.model.camera;
+        match cam.pixel_to_plane(pixel, self.model.geometry.radius) {
+            Some(p) => self.focal_px / (p - cam.centre()).norm().max(1e-6),
+            None => self.focal_px / cam.height_above_floor().max(1e-6),
+        }
+    }
+
+    /// Ordered band candidates for a fresh start: the first-colour blob, then the
+    /// nearest blobs one band spacing apart along the body.
+    fn chain(&self, frame: &Frame) -> Vec<(usize, Point2<f64>)> {
+        let centre = Point2::new(frame.width as f64 / 2.0, frame.height as f64 / 2.0);
+        let scale = self.scale_at(&centre);
+        let area = self.band_area_m2 * scale * scale;
+        let cands = colour::find_candidates(frame, &self.table, (0.08 * area).max(4.0), 6.0 * area);
+        let r = self.model.geometry.radius;
+        let cam = &self.model.camera;
+        let floor: Vec<Option<Point3<f64>>> =
+            cands.iter().map(|c| cam.pixel_to_plane(&c.centre, r)).collect();
+        let first_class = self.classes[0];
+        let start = (0..cands.len())
+            .filter(|&k| cands[k].class == first_class && floor[k].is_some())
+            .max_by(|&a, &b| cands[a].area_px.total_cmp(&cands[b].area_px));
+        let Some(start) = start else {
+            return Vec::new();
+        };
+        let mut used = vec![false; cands.len()];
+        used[start] = true;
+        let mut chain = vec![(0, cands[start].centre)];
+        let mut last = start;
+        let mut heading: Option<Vector3<f64>> = None;
+        let s = &self.model.band_s;
+        for i in 1..s.len() {
+            let spacing = s[i] - s[i - 1];
+            let Some(p) = floor[last] else { break };
+            let best = (0..cands.len())
+                .filter(|&k| !used[k] && cands[k].class == self.classes[i])
+                .filter_map(|k| {
+                    let q = floor[k]?;
+                    let d = (q - p).norm();
+                    if !(0.5 * spacing..=1.35 * spacing).contains(&d) {
+                        return None;
+                    }
+                    let turn = heading.map_or(0.0, |h| 1.0 - h.dot(&((q - p) / d)));
+                    Some((k, (d - spacing).abs() / spacing + 0.5 * turn))
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            let Some((k, _)) = best else { break };
+            used[k] = true;
+            heading = floor[k].map(|q| (q - p).normalize());
+            chain.push((i, cands[k].centre));
+            last = k;
+        }
+        chain
+    }
+
+    /// Starts from nothing on `frame`: `None` if the bands are not found.
+    fn start(&mut self, frame: &Frame) -> Option<BodyState> {
+        let chain = self.chain(frame);
+        let n = self.model.band_s.len();
+        if chain.len() < MIN_BANDS.min(n).max(3) {
+            return None;
+        }
+        let r = self.model.geometry.radius;
+        let mut observed = vec![None; n];
+        let mut floor = Vec::new();
+        for &(i, pixel) in &chain {
+            let scale = self.scale_at(&pixel);
+            let refined = colour::refine_centre(
+                frame,
+                &self.table,
+                self.classes[i],
+                pixel,
+                (0.3 * self.model.band_s.get(1).copied().unwrap_or(0.1) * scale).max(4.0),
+                3,
+            )
+            .map_or(pixel, |f| f.centre);
+            observed[i] = Some(refined);
+            floor.extend(self.model.camera.pixel_to_plane(&refined, r).map(|p| (i, p)));
+        }
+        let fit = self.model.fit_from_scratch(&observed, &floor)?;
+        eprintln!("start: chain {} rms {:.3} it {}", chain.len(), fit.rms_px, fit.iterations);
+        (fit.rms_px < 3.0 * MAX_FIT_RMS_PX).then_some(fit.state)
+    }
+
+    /// Finds the bands near where the body predicts them.
+    fn measure(&self, frame: &Frame, predicted: &[Option<Point2<f64>>]) -> Vec<Option<Point2<f64>>> {
+        let n = predicted.len();
+        let mut found: Vec<Option<Point2<f64>>> = (0..n)
+            .map(|i| {
+                let p = predicted[i]?;
+                let neighbour = [i.checked_sub(1), (i + 1 < n).then_some(i + 1)]
+                    .into_iter()
+                    .flatten()
+                    .filter_map(|j| predicted[j].map(|q| (q - p).norm()))
+                    .fold(f64::INFINITY, f64::min);
+                let scale = self.scale_at(&p);
+                let band_px = (self.band_area_m2.sqrt() * scale).max(2.0);
+                let radius = (0.45 * neighbour).min(2.0 * band_px).max(4.0);
+                let min_pixels = ((0.1 * self.band_area_m2 * scale * scale) as usize).max(3);
+                let r = colour::refine_centre(frame, &self.table, self.classes[i], p, radius, min_pixels)?;
+                ((r.centre - p).norm() <= radius).then_some(r.centre)
+            })
+            .collect();
+        // Two bands on one blob: neither is trusted.
+        for i in 0..n {
+            for j in i + 1..n {
+                if let (Some(a), Some(b)) = (found[i], found[j]) {
+                    if (a - b).norm() < 2.0 {
+                        found[i] = None;
+                        found[j] = None;
+                    }
+                }
+            }
+        }
+        found
+    }
+
+    fn fit_checked(&self, start: &BodyState, observed: &mut [Option<Point2<f64>>]) -> Option<BodyFit> {
+        let mut fit = self.model.fit(start, observed, &FitSettings::default());
+        for _ in 0..3 {
+            let worst = fit
+                .residuals_px
+                .iter()
+                .enumerate()
+                .filter_map(|(i, e)| e.map(|e| (i, e)))
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            match worst {
+                Some((i, e)) if e > OUTLIER_PX => {
+                    observed[i] = None;
+                    if observed.iter().flatten().count() < MIN_BANDS {
+                        return None;
+                    }
+                    fit = self.model.fit(start, observed, &FitSettings::default());
+                }
+                _ => break,
+            }
+        }
+        (fit.rms_px <= MAX_FIT_RMS_PX).then_some(fit)
+    }
+
+    /// Tracks one frame.
+    pub fn process(&mut self, frame: &Frame, index: u64, time_s: f64) -> FrameTrack {
+        let n = self.model.band_s.len();
+        let mut lost = FrameTrack {
+            frame: index,
+            time_s,
+            bands: vec![None; n],
+            centroid: None,
+            contacts: None,
+            joints: None,
+            fit_rms_px: None,
+        };
+        let start = match self.state.clone() {
+            Some(s) => s,
+            None => match self.start(frame) {
+                Some(s) => {
+                    self.restarts += 1;
+                    let pose = s.pose(self.model.geometry);
+                    self.predicted = (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
+                    self.previous = self.predicted.clone();
+                    s
+                }
+                None => {
+                    self.unseen.iter_mut().for_each(|u| *u += 1);
+                    return lost;
+                }
+            },
+        };
+        let mut observed = self.measure(frame, &self.predicted);
+        let fit = if observed.iter().flatten().count() >= MIN_BANDS.min(n) {
+            self.fit_checked(&start, &mut observed)
+        } else {
+            None
+        };
+        let Some(fit) = fit else {
+            self.state = None;
+            self.unseen.iter_mut().for_each(|u| *u += 1);
+            lost.bands = vec![None; n];
+            return lost;
+        };
+        let pose = fit.state.pose(self.model.geometry);
+        let samples = BodySamples::of(&pose);
+        let heights = samples.lowest_heights(&Vector3::z());
+        let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
+        let contacts = predict::contacts_within(&heights, CONTACT_TOLERANCE_M);
+        let radius = self.model.geometry.radius;
+        let cam = &self.model.camera;
+        let mut sum = nalgebra::Vector2::zeros();
+        let mut bands = Vec::with_capacity(n);
+        let fitted_px: Vec<Option<Point2<f64>>> =
+            (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
+        for i in 0..n {
+            let axis = self.model.band_point(&pose, i);
+            let j = ((self.model.band_s[i] / predict::SAMPLE_SPACING_M).round() as usize)
+                .min(heights.len() - 1);
+            let contact = heights[j] - lowest <= CONTACT_TOLERANCE_M;
+            let (floor, status, pixel) = match (observed[i], fitted_px[i]) {
+                (Some(obs), Some(pred)) => {
+                    // The measured centre, less the fit's offset of a band's visible
+                    // centre from its axis, back onto the plane of its fitted height.
+                    let bias = pred - cam.project(&axis).unwrap_or(pred);
+                    let at = cam
+                        .pixel_to_plane(&(obs - bias), axis.z)
+                        .unwrap_or(axis);
+                    self.unseen[i] = 0;
+                    (at, BandStatus::Detected, obs)
+                }
+                _ => {
+                    self.unseen[i] += 1;
+                    (axis, BandStatus::Interpolated, fitted_px[i].unwrap_or_default())
+                }
+            };
+            sum += floor.coords.xy();
+            let _ = radius;
+            bands.push((self.unseen[i] <= MAX_BRIDGE_FRAMES).then(|| BandTrack {
+                pixel,
+                floor: Point3::from(floor.coords * self.units_per_metre),
+                status,
+                contact,
+            }));
+        }
+        // Predict the next frame: the fitted band positions moved as much as last time.
+        self.predicted = (0..n)
+            .map(|i| {
+                let now = fitted_px[i]?;
+                Some(match self.previous[i] {
+                    Some(before) if (now - before).norm() < 50.0 => now + (now - before),
+                    _ => now,
+                })
+            })
+            .collect();
+        self.previous = fitted_px;
+        self.state = Some(fit.state.clone());
+        FrameTrack {
+            frame: index,
+            time_s,
+            bands,
+            centroid: Some(Point2::from(sum * self.units_per_metre / n as f64)),
+            contacts: Some(contacts),
+            joints: Some(fit.state.joints.clone()),
+            fit_rms_px: Some(fit.rms_px),
+        }
+    }
+}
+
+/// What the frame reader found about the video.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoInfo {
+    /// Frame rate used (s⁻¹).
+    pub fps: f64,
+    /// Frame rate in the container.
+    pub container_fps: f64,
+    /// Frame count in the container (may be an estimate; 0 if unknown).
+    pub container_frames: u64,
+    /// Frames decoded.
+    pub decoded: u64,
+    /// Why decoding stopped early, if it did.
+    pub decode_error: Option<String>,
+    /// Frame size.
+    pub width: u32,
+    /// Frame size.
+    pub height: u32,
+}
+
+enum Message {
+    Open { fps: f64, frames: u64 },
+    Frame(u64, Frame),
+    Failed(String),
+}
+
+/// Decodes `path` on its own thread, so decoding and tracking overlap; frames come
+/// through a short queue (memory stays bounded whatever the clip's length).
+/// Calls `on_frame(index, time_s, frame)` for each frame in `[start, end]`.
+pub fn stream_frames(
+    path: &Path,
+    options: &TrackOptions,
+    mut on_frame: impl FnMut(u64, f64, &Frame, &VideoInfo) -> Result<()>,
+) -> Result<VideoInfo> {
+    let (tx, rx) = mpsc::sync_channel::<Message>(4);
+    let owned = path.to_path_buf();
+    let reader = std::thread::spawn(move || -> Result<()> {
+        let mut source = FrameSource::open(&owned)?;
+        if tx
+            .send(Message::Open {
+                fps: source.fps(),
+                frames: source.frame_count(),
+            })
+            .is_err()
+        {
+            return Ok(());
+        }
+        let mut index = 0u64;
+        loop {
+            match source.next_frame() {
+                Ok(Some(frame)) => {
+                    if tx.send(Message::Frame(index, frame)).is_err() {
+                        return Ok(());
+                    }
+                    index += 1;
+                }
+                Ok(None) => return Ok(()),
+                Err(e) => {
+                    let _ = tx.send(Message::Failed(e.to_string()));
+                    return Ok(());
+                }
+            }
+        }
+    });
+    let mut info = VideoInfo {
+        fps: 0.0,
+        container_fps: 0.0,
+        container_frames: 0,
+        decoded: 0,
+        decode_error: None,
+        width: 0,
+        height: 0,
+    };
+    let mut result = Ok(());
+    for message in rx.iter() {
+        match message {
+            Message::Open { fps, frames } => {
+                info.container_fps = fps;
+                info.container_frames = frames;
+                info.fps = options.fps.unwrap_or(fps);
+                if !(info.fps.is_finite() && info.fps > 0.0 && info.fps <= 10_000.0) {
+                    result = Err(Error::Video {
+                        path: path.to_path_buf(),
+                        message: format!(
+                            "the container's frame rate is {fps}; give the real one with --fps"
+                        ),
+                    });
+                    break;
+                }
+            }
+            Message::Frame(index, frame) => {
+                info.decoded += 1;
+                info.width = frame.width;
+                info.height = frame.height;
+                let t = index as f64 / info.fps;
+                if options.start_s.is_some_and(|s| t < s - 1e-9) {
+                    continue;
+                }
+                if options.end_s.is_some_and(|e| t > e + 1e-9) {
+                    break;
+                }
+                if let Err(e) = on_frame(index, t, &frame, &info) {
+                    result = Err(e);
+                    break;
+                }
+            }
+            Message::Failed(message) => info.decode_error = Some(message),
+        }
+    }
+    drop(rx);
+    match reader.join() {
+        Ok(Err(e)) => return Err(e),
+        Ok(Ok(())) => {}
+        Err(_) => {
+            return Err(Error::Video {
+                path: path.to_path_buf(),
+                message: "the decoder thread failed".into(),
+            })
+        }
+    }
+    result.map(|()| info)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::render::{RobotLook, Renderer, SensorOptions};
+
+    /// The observation model against the renderer: band centres found in a clean
+    /// render of a lifted, curved body land where `predict_band` puts them.
+    #[test]
+    fn band_centres_match_the_observation_model() {
+        for tilt in [0.0, 30.0, 45.0] {
+            let model = body::tests::model(tilt);
+            let truth = body::tests::truth_state(&model);
+            let pose = truth.pose(model.geometry);
+            let look = RobotLook {
+                bands: model
+                    .band_s
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &s)| {
+                        let rgb = if i == 0 { [216, 30, 30] } else { [242, 194, 0] };
+                        (s - 0.01, s + 0.01, rgb)
+                    })
+                    .collect(),
+            };
+            let sensor = SensorOptions {
+                noise_sigma: 0.0,
+                flicker: 0.0,
+                blur_samples: 1,
+                carpet_contrast: 0.0,
+                vignetting: 0.0,
+                seed: 1,
+            };
+            let renderer = Renderer::new(model.camera.clone(), &[], look, sensor);
+            let frame = Frame {
+                width: model.camera.width,
+                height: model.camera.height,
+                bgr: renderer.render(std::slice::from_ref(&pose), 0),
+            };
+            let table = ColourTable::new(&[Rgb([242, 194, 0]), Rgb([216, 30, 30])]);
+            let mut errors = Vec::new();
+            for i in 0..model.band_s.len() {
+                let predicted = model.predict_band(&pose, i).expect("in view");
+                let class = if i == 0 { 2 } else { 1 };
+                let found = colour::refine_centre(&frame, &table, class, predicted, 8.0, 3);
+                let found = found.expect("band found");
+                errors.push((found.centre - predicted).norm());
+            }
+            #[allow(clippy::print_stderr)]
+            {
+                eprintln!("tilt {tilt}: band centre vs model (px): {errors:.2?}");
+            }
+            let worst = errors.iter().copied().fold(0.0, f64::max);
+            assert!(worst < 0.5, "tilt {tilt}: worst {worst} px");
+        }
+    }
+}

@@ -56,30 +56,34 @@ pub fn cycle_velocity(
 /// `values` with every `None` replaced by linear interpolation between its nearest
 /// known neighbours (held constant beyond the first and last known); `None` if no
 /// value is known.
-pub fn fill_gaps<T: Copy>(values: &[Option<T>], lerp: impl Fn(T, T, f64) -> T) -> Option<Vec<T>> {
+pub fn fill_gaps<T: Clone>(
+    values: &[Option<T>],
+    lerp: impl Fn(&T, &T, f64) -> T,
+) -> Option<Vec<T>> {
     let known: Vec<usize> = (0..values.len()).filter(|&i| values[i].is_some()).collect();
     let (&first, &last) = (known.first()?, known.last()?);
     let mut out = Vec::with_capacity(values.len());
     let mut next = 0;
-    for i in 0..values.len() {
-        if let Some(v) = values[i] {
-            out.push(v);
+    for (i, value) in values.iter().enumerate() {
+        if let Some(v) = value {
+            out.push(v.clone());
             continue;
         }
         while next < known.len() && known[next] < i {
             next += 1;
         }
-        let value = if i < first {
-            values[first]
+        let filled = if i < first {
+            values[first].clone()
         } else if i > last {
-            values[last]
+            values[last].clone()
         } else {
             let (a, b) = (known[next - 1], known[next]);
-            values[a]
-                .zip(values[b])
-                .map(|(va, vb)| lerp(va, vb, (i - a) as f64 / (b - a) as f64))
+            match (&values[a], &values[b]) {
+                (Some(va), Some(vb)) => Some(lerp(va, vb, (i - a) as f64 / (b - a) as f64)),
+                _ => None,
+            }
         };
-        out.extend(value);
+        out.extend(filled);
     }
     Some(out)
 }
@@ -213,7 +217,7 @@ mod tests {
         let v = [None, Some(1.0), None, None, Some(4.0), None];
         let filled = fill_gaps(&v, |a, b, f| a + (b - a) * f).expect("filled");
         assert_eq!(filled, vec![1.0, 1.0, 2.0, 3.0, 4.0, 4.0]);
-        assert!(fill_gaps::<f64>(&[None, None], |a, _, _| a).is_none());
+        assert!(fill_gaps::<f64>(&[None, None], |a, _, _| *a).is_none());
     }
 
     #[test]

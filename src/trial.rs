@@ -1,0 +1,255 @@
+//! The main job: calibrate on one frame, track every frame, measure the motion and
+//! the contacts, and compare them with the gait model.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Point2;
+
+use crate::calibration::{self, FloorCalibration};
+use crate::config::{FloorLayout, RobotSpec};
+use crate::error::{Error, Result};
+use crate::track::motion;
+use crate::track::{self, FrameTrack, TrackOptions, Tracker, VideoInfo};
+use crate::video::{self, Frame};
+
+/// Settings of the main job.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrialOptions {
+    /// Frame rate, start and end.
+    pub track: TrackOptions,
+    /// The gait frequency, if known (Hz).
+    pub freq_hz: Option<f64>,
+}
+
+/// Where the gait frequency came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrequencySource {
+    /// `--freq`.
+    Given,
+    /// Estimated from the body's shape over time.
+    Estimated,
+}
+
+impl FrequencySource {
+    /// The name in `summary.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FrequencySource::Given => "given",
+            FrequencySource::Estimated => "estimated",
+        }
+    }
+}
+
+/// The travelling velocity over whole gait cycles (floor units per second).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleVelocity {
+    /// Mean over cycles.
+    pub vx: f64,
+    /// Mean over cycles.
+    pub vy: f64,
+    /// Standard deviation across cycles.
+    pub vx_std: f64,
+    /// Standard deviation across cycles.
+    pub vy_std: f64,
+    /// Whole cycles in the clip.
+    pub cycles: usize,
+}
+
+/// Everything the main job measured.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    /// The video.
+    pub video: PathBuf,
+    /// What was decoded.
+    pub info: VideoInfo,
+    /// The calibration.
+    pub calibration: FloorCalibration,
+    /// Frame index the calibration used.
+    pub calibration_frame: u64,
+    /// One entry per processed frame.
+    pub frames: Vec<FrameTrack>,
+    /// Smoothed centroid velocity per frame (floor units/s); `None` before tracking.
+    pub velocities: Vec<Option<[f64; 2]>>,
+    /// The gait frequency and where it came from.
+    pub frequency: Option<(f64, FrequencySource)>,
+    /// Travelling velocity over whole cycles.
+    pub velocity: Option<CycleVelocity>,
+    /// Centroid displacement from the first to the last tracked frame (floor units).
+    pub displacement: Option<[f64; 2]>,
+    /// Times the tracker started over from nothing.
+    pub restarts: usize,
+    /// Whether the clip ended early (truncated or undecodable).
+    pub partial: bool,
+    /// Things a reader should know.
+    pub warnings: Vec<String>,
+}
+
+/// Window of the Savitzky–Golay velocity filter (s).
+pub const VELOCITY_WINDOW_S: f64 = 0.5;
+
+impl Trial {
+    /// Share of band positions that were detected (not interpolated, not missing).
+    pub fn detected_fraction(&self) -> f64 {
+        let total: usize = self.frames.iter().map(|f| f.bands.len()).sum();
+        let detected = self
+            .frames
+            .iter()
+            .flat_map(|f| f.bands.iter().flatten())
+            .filter(|b| b.status == track::BandStatus::Detected)
+            .count();
+        detected as f64 / total.max(1) as f64
+    }
+
+    /// Observed contact counts of the frames whose fit succeeded.
+    pub fn contact_counts(&self) -> Vec<usize> {
+        self.frames.iter().filter_map(|f| f.contacts).collect()
+    }
+}
+
+/// Runs the main job on `video`; `on_frame` sees every processed frame and its track
+/// (for the overlay and the progress bar).
+pub fn run(
+    video_path: &Path,
+    layout: &FloorLayout,
+    robot: &RobotSpec,
+    options: &TrialOptions,
+    mut on_frame: impl FnMut(&Frame, &FrameTrack, &VideoInfo, &FloorCalibration) -> Result<()>,
+) -> Result<Trial> {
+    if let Some(f) = options.freq_hz {
+        if !(f.is_finite() && f > 0.0 && f <= 100.0) {
+            return Err(Error::InvalidArgument {
+                flag: "--freq".into(),
+                message: format!("must be a frequency in (0, 100] Hz, got {f}"),
+            });
+        }
+    }
+    let calibration_frame = layout.camera.as_ref().and_then(|c| c.frame).unwrap_or(0);
+    let frame = video::read_frame(video_path, calibration_frame)?;
+    let calibration = calibration::calibrate(&frame, layout)?;
+    drop(frame);
+    let metres = layout.units.metres();
+    let mut tracker = Tracker::new(robot, &calibration, metres)?;
+    let mut frames = Vec::new();
+    let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
+        if frame.width != calibration.image_size[0] || frame.height != calibration.image_size[1] {
+            return Err(Error::Video {
+                path: video_path.to_path_buf(),
+                message: format!(
+                    "frame {index} is {}×{}, the calibration frame {}×{}",
+                    frame.width, frame.height, calibration.image_size[0], calibration.image_size[1]
+                ),
+            });
+        }
+        let tracked = tracker.process(frame, index, t);
+        on_frame(frame, &tracked, info, &calibration)?;
+        frames.push(tracked);
+        Ok(())
+    })?;
+    let mut warnings = calibration.warnings.clone();
+    let mut partial = false;
+    if let Some(e) = &info.decode_error {
+        partial = true;
+        warnings.push(format!("decoding stopped after {} frames: {e}", info.decoded));
+    } else if info.container_frames > 0 && info.decoded + 1 < info.container_frames && options.track.end_s.is_none() {
+        partial = true;
+        warnings.push(format!(
+            "the video ended after {} of the {} frames its container announces: truncated? (the frames that decoded are analysed)",
+            info.decoded, info.container_frames
+        ));
+    }
+    if frames.is_empty() {
+        return Err(Error::Video {
+            path: video_path.to_path_buf(),
+            message: "no frames to analyse (check --start/--end)".into(),
+        });
+    }
+    let tracked = frames.iter().filter(|f| f.centroid.is_some()).count();
+    if tracked == 0 {
+        return Err(Error::Tracking(format!(
+            "no bands of the robot's colours ({} and first {}) were found in any frame; check [markers] in robot.toml",
+            robot.markers.color,
+            robot.markers.first_color.as_deref().unwrap_or("none")
+        )));
+    }
+    if tracked < frames.len() {
+        warnings.push(format!(
+            "the body was not found in {} of {} frames (left out of tracks.csv; the centroid is interpolated across them)",
+            frames.len() - tracked,
+            frames.len()
+        ));
+    }
+    let gaps = band_gaps(&frames);
+    if gaps > 0 {
+        warnings.push(format!(
+            "{gaps} band gaps longer than {} frames (left out of tracks.csv)",
+            track::MAX_BRIDGE_FRAMES
+        ));
+    }
+    let fps = info.fps;
+    let centroids: Vec<Option<Point2<f64>>> = frames.iter().map(|f| f.centroid).collect();
+    let filled = motion::fill_gaps(&centroids, |a, b, f| Point2::from(a.coords.lerp(&b.coords, f)))
+        .unwrap_or_default();
+    let window = (VELOCITY_WINDOW_S * fps).round() as usize;
+    let vx = motion::savitzky_golay_velocity(&filled.iter().map(|p| p.x).collect::<Vec<_>>(), fps, window);
+    let vy = motion::savitzky_golay_velocity(&filled.iter().map(|p| p.y).collect::<Vec<_>>(), fps, window);
+    let velocities = frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| f.centroid.map(|_| [vx[i], vy[i]]))
+        .collect();
+    let frequency = match options.freq_hz {
+        Some(f) => Some((f, FrequencySource::Given)),
+        None => {
+            let joints: Vec<Option<Vec<f64>>> = frames
+                .iter()
+                .map(|f| f.joints.as_ref().map(|j| j.iter().flat_map(|q| [q.l1, q.l2]).collect()))
+                .collect();
+            let signal = motion::fill_gaps(&joints, |a, b, f| {
+                a.iter().zip(b).map(|(x, y)| x + (y - x) * f).collect::<Vec<f64>>()
+            });
+            let estimated = signal.and_then(|s| motion::estimate_frequency(&s, fps));
+            if estimated.is_none() {
+                warnings.push("no gait period found in the body's shape (give --freq): no cycle velocity".into());
+            }
+            estimated.map(|f| (f, FrequencySource::Estimated))
+        }
+    };
+    let velocity = frequency.and_then(|(f, _)| {
+        let (v, std, cycles) = motion::cycle_velocity(&filled, fps, f)?;
+        Some(CycleVelocity {
+            vx: v.x,
+            vy: v.y,
+            vx_std: std.x,
+            vy_std: std.y,
+            cycles,
+        })
+    });
+    if frequency.is_some() && velocity.is_none() {
+        warnings.push("the clip is shorter than one gait cycle: no cycle velocity".into());
+    }
+    let first = centroids.iter().flatten().next();
+    let last = centroids.iter().flatten().last();
+    let displacement = first.zip(last).map(|(a, b)| [b.x - a.x, b.y - a.y]);
+    Ok(Trial {
+        video: video_path.to_path_buf(),
+        info,
+        calibration,
+        calibration_frame,
+        frames,
+        velocities,
+        frequency,
+        velocity,
+        displacement,
+        restarts: tracker.restarts,
+        partial,
+        warnings,
+    })
+}
+
+/// Runs of more than [`track::MAX_BRIDGE_FRAMES`] frames in which a band is missing.
+fn band_gaps(frames: &[FrameTrack]) -> usize {
+    let n = frames.first().map_or(0, |f| f.bands.len());
+    (0..n)
+        .map(|i| crate::model::predict::count_runs(frames.iter().map(|f| f.bands[i].is_none())))
+        .sum()
+}
