@@ -44,7 +44,7 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
         freq_hz: freq,
         ..TrialOptions::default()
     };
-    let trial = trial::run(&video, &layout, &robot, &options, |_, _, _, _| Ok(()))?;
+    let trial = trial::run(&video.clone(), &layout, &robot, &options, |_, _, _, _| Ok(()))?;
     let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json"))?)?;
     let tvx = truth["vx"].as_f64().ok_or("vx")?;
     let tvy = truth["vy"].as_f64().ok_or("vy")?;
@@ -105,6 +105,40 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
                 let p = cam.model.project(&nalgebra::Point3::new(t[0], t[1], t[2]));
                 let q = cam.model.project(&b.floor);
                 eprintln!("band {i}: observed {:.1},{:.1} truth axis {:?} fitted axis {:?}", b.pixel.x, b.pixel.y, p.map(|p| format!("{:.1},{:.1}", p.x, p.y)), q.map(|p| format!("{:.1},{:.1}", p.x, p.y)));
+            }
+        }
+    }
+    {
+        let metres = layout.units.metres();
+        let tracker = srs_track::track::Tracker::new(&robot, &trial.calibration, metres)?;
+        let model = tracker.model();
+        let f = &trial.frames[0];
+        let targets: Vec<nalgebra::Point3<f64>> = (0..n)
+            .map(|i| {
+                let t = bands[&(f.frame, i)];
+                nalgebra::Point3::new(t[0] * metres, t[1] * metres, t[2] * metres)
+            })
+            .collect();
+        let pts: Vec<(usize, nalgebra::Point3<f64>)> = targets.iter().copied().enumerate().collect();
+        let start = model.straight_start(&pts).ok_or("start")?;
+        let truth_state = model.fit_points(&start, &targets);
+        let pose = truth_state.pose(model.geometry);
+        let worst = (0..n).map(|i| (model.band_point(&pose, i) - targets[i]).norm()).fold(0.0, f64::max);
+        eprintln!("truth pose recovered to {:.3} mm", worst * 1e3);
+        let frame0 = srs_track::video::read_frame(&video, 0)?;
+        let obs = tracker.observe(&frame0, &truth_state);
+        let floor: Vec<(usize, nalgebra::Point3<f64>)> = obs.iter().enumerate().filter_map(|(i, o)| Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?))).collect();
+        let scratch = model.fit_from_scratch(&obs, &floor).ok_or("scratch")?;
+        for shape in [false, true] {
+            let settings = srs_track::track::body::FitSettings { shape, ..Default::default() };
+            let polished = model.fit(&scratch.state, &obs, &settings);
+            let from_truth = model.fit(&truth_state, &obs, &settings);
+            eprintln!("shape {shape}: cost at truth {:.1}, fit from truth {:.1}, fit from scratch {:.1}", model.cost(&truth_state, &obs, &settings), model.cost(&from_truth.state, &obs, &settings), model.cost(&polished.state, &obs, &settings));
+        }
+        for (i, b) in f.bands.iter().enumerate() {
+            if let Some(b) = b {
+                let a = model.appearance(&pose, i).ok_or("app")?;
+                eprintln!("band {i}: observed - predicted at truth = {:.2?}", b.pixel - a.centre);
             }
         }
     }

@@ -35,8 +35,80 @@ pub const REST_SIGMA_M: f64 = 0.001;
 const FLOOR_SAMPLE_M: f64 = 0.02;
 /// Prior scales: joints (m), position (m), rotation (rad).
 const PRIOR_SCALES: [f64; 3] = [0.05, 1.0, 2.0];
-/// Centre of a half cylinder's projected area, in radii from the axis.
-const HALF_CYLINDER_CENTROID: f64 = std::f64::consts::FRAC_PI_4;
+/// Samples along a band for its appearance.
+pub const ALONG_SAMPLES: usize = 8;
+/// Samples around the skin for a band's appearance.
+pub const AROUND_SAMPLES: usize = 48;
+/// Equal-area rings of an end cap.
+const CAP_RINGS: usize = 2;
+/// Standard deviation of a band's measured image covariance entries (px²).
+pub const COV_SIGMA: f64 = 1.0;
+/// Variance the video's blur adds to a band's image, beyond its geometry (px²).
+pub const BLUR_VARIANCE: f64 = 0.0;
+/// Variance a pixel's footprint adds to a blob's (px²).
+const PIXEL_VARIANCE: f64 = 1.0 / 12.0;
+
+/// A band as the camera sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Appearance {
+    /// Centre of its visible area (px).
+    pub centre: Point2<f64>,
+    /// Covariance `[uu, uv, vv]` of its visible area (px²), pixel footprint included.
+    pub cov: [f64; 3],
+}
+
+/// A band measured in a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BandObservation {
+    /// Centre of its pixels.
+    pub centre: Point2<f64>,
+    /// Covariance of its pixels `[uu, uv, vv]` (px²), if trusted.
+    pub cov: Option<[f64; 3]>,
+}
+
+#[derive(Default)]
+struct Moments {
+    w: f64,
+    u: f64,
+    v: f64,
+    uu: f64,
+    uv: f64,
+    vv: f64,
+}
+
+impl Moments {
+    fn add(&mut self, camera: &Camera, p: &Point3<f64>, n: &Vector3<f64>, eye: &Point3<f64>, area: f64) {
+        let view = eye - p;
+        let d2 = view.norm_squared();
+        let facing = n.dot(&view);
+        if facing <= 0.0 {
+            return;
+        }
+        let Some(q) = camera.project(p) else { return };
+        let w = area * facing / (d2 * d2.sqrt());
+        self.w += w;
+        self.u += w * q.x;
+        self.v += w * q.y;
+        self.uu += w * q.x * q.x;
+        self.uv += w * q.x * q.y;
+        self.vv += w * q.y * q.y;
+    }
+
+    fn finish(&self) -> Option<Appearance> {
+        if self.w <= 0.0 {
+            return None;
+        }
+        let (u, v) = (self.u / self.w, self.v / self.w);
+        Some(Appearance {
+            centre: Point2::new(u, v),
+            cov: [
+                self.uu / self.w - u * u + PIXEL_VARIANCE,
+                self.uv / self.w - u * v,
+                self.vv / self.w - v * v + PIXEL_VARIANCE,
+            ],
+        })
+    }
+}
 
 /// The robot's shape and pose in the floor frame (metres).
 #[derive(Debug, Clone, PartialEq)]
@@ -94,6 +166,8 @@ pub struct FitSettings {
     pub floor: bool,
     /// Multiplies the prior's scales (larger: weaker prior).
     pub prior_scale: f64,
+    /// Whether the bands' image shapes (covariances) are fitted too.
+    pub shape: bool,
     /// If set, band heights are pulled towards the skin radius with this standard
     /// deviation (m): a snake lies mostly on the floor, which picks the right one of
     /// the mirror-image shapes a single view allows when starting from nothing.
@@ -106,6 +180,7 @@ impl Default for FitSettings {
             iterations: 30,
             floor: true,
             prior_scale: 1.0,
+            shape: true,
             height_prior_m: None,
         }
     }
@@ -119,6 +194,7 @@ impl FitSettings {
             iterations: 100,
             floor: false,
             prior_scale: 20.0,
+            shape: false,
             height_prior_m: Some(0.03),
         }
     }
@@ -137,6 +213,63 @@ pub struct BodyFit {
     pub iterations: usize,
 }
 
+/// Levenberg–Marquardt on `eval` from x = 0 with a forward-difference Jacobian (the
+/// last three parameters, a rotation vector, get a larger step); the solution and the
+/// iterations used.
+fn minimise(
+    m: usize,
+    eval: impl Fn(&DVector<f64>) -> DVector<f64>,
+    max_iterations: usize,
+) -> (DVector<f64>, usize) {
+    let mut x = DVector::zeros(m);
+    let mut r = eval(&x);
+    let mut cost = r.norm_squared();
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    while iterations < max_iterations {
+        iterations += 1;
+        let mut jac = DMatrix::zeros(r.len(), m);
+        for k in 0..m {
+            let h = if k + 3 < m { 1e-7 } else { 1e-6 };
+            let mut xk = x.clone();
+            xk[k] += h;
+            let rk = eval(&xk);
+            jac.set_column(k, &((rk - &r) / h));
+        }
+        let a = jac.transpose() * &jac;
+        let g = jac.transpose() * &r;
+        let mut step = None;
+        for _ in 0..8 {
+            let mut damped = a.clone();
+            for k in 0..m {
+                damped[(k, k)] += lambda * a[(k, k)].max(1e-9);
+            }
+            let Some(chol) = damped.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let delta = chol.solve(&(-&g));
+            let x_new = &x + &delta;
+            let r_new = eval(&x_new);
+            let c_new = r_new.norm_squared();
+            if c_new.is_finite() && c_new < cost {
+                step = Some((cost - c_new, delta.norm()));
+                x = x_new;
+                r = r_new;
+                cost = c_new;
+                lambda = (lambda / 3.0).max(1e-9);
+                break;
+            }
+            lambda *= 4.0;
+        }
+        match step {
+            Some((gain, size)) if gain >= 1e-9 * cost && cost >= 1e-12 && size >= 1e-10 => {}
+            _ => break,
+        }
+    }
+    (x, iterations)
+}
+
 /// What the fit needs: the robot, where its bands are, and the camera (metres).
 #[derive(Debug, Clone)]
 pub struct BodyModel {
@@ -149,6 +282,7 @@ pub struct BodyModel {
     /// The calibrated camera, in metres.
     pub camera: Camera,
     floor_s: Vec<f64>,
+    around: Vec<(f64, f64)>,
 }
 
 impl BodyModel {
@@ -170,29 +304,43 @@ impl BodyModel {
             paint,
             camera,
             floor_s,
+            around: (0..AROUND_SAMPLES)
+                .map(|j| {
+                    let a = std::f64::consts::TAU * (j as f64 + 0.5) / AROUND_SAMPLES as f64;
+                    (a.cos(), a.sin())
+                })
+                .collect(),
         }
     }
 
-    /// Where band `i`'s centre appears in the image for `pose`: the centre of the
-    /// projected area of its visible half ring and, for a band at an end of the body,
-    /// of the end cap painted with it, where the camera sees the cap.
+    /// Where band `i`'s centre appears in the image for `pose`.
     pub fn predict_band(&self, pose: &RobotPose, i: usize) -> Option<Point2<f64>> {
+        self.appearance(pose, i).map(|a| a.centre)
+    }
+
+    /// How band `i` appears for `pose`: the centre and covariance of the projected
+    /// area of its visible half ring and, for a band at an end of the body, of the end
+    /// cap painted with it where the camera sees the cap. The surface is sampled
+    /// ([`ALONG_SAMPLES`] × [`AROUND_SAMPLES`], the cap in equal-area rings), each
+    /// sample weighted by its area as seen from the camera (`n·v / |v|³`).
+    pub fn appearance(&self, pose: &RobotPose, i: usize) -> Option<Appearance> {
         let (a, b) = self.paint[i];
         let radius = self.geometry.radius;
         let eye = self.camera.centre();
-        let frame = pose.frame_at_arc_length((a + b) / 2.0);
-        let axis = frame * Point3::origin();
-        let t = frame.rotation * Vector3::z();
-        let d = (eye - axis).normalize();
-        let across = d - t * d.dot(&t);
-        let sin = across.norm();
-        let ring = if sin > 1e-9 {
-            axis + across * (HALF_CYLINDER_CENTROID * radius / sin)
-        } else {
-            axis
-        };
-        let mut weight = 2.0 * radius * (b - a) * sin;
-        let mut centre = ring.coords * weight;
+        let mut acc = Moments::default();
+        let patch = (b - a) / ALONG_SAMPLES as f64 * std::f64::consts::TAU * radius
+            / AROUND_SAMPLES as f64;
+        for k in 0..ALONG_SAMPLES {
+            let s = a + (b - a) * (k as f64 + 0.5) / ALONG_SAMPLES as f64;
+            let f = pose.frame_at_arc_length(s);
+            let c = f * Point3::origin();
+            let (e1, e2) = (f.rotation * Vector3::x(), f.rotation * Vector3::y());
+            for (cos, sin) in &self.around {
+                let n = e1 * *cos + e2 * *sin;
+                let p = c + n * radius;
+                acc.add(&self.camera, &p, &n, &eye, patch);
+            }
+        }
         let length = self.geometry.total_length();
         for (end, outward) in [(0.0, -1.0), (length, 1.0)] {
             if (a - end).abs() > 1e-9 && (b - end).abs() > 1e-9 {
@@ -201,19 +349,18 @@ impl BodyModel {
             let f = pose.frame_at_arc_length(end);
             let c = f * Point3::origin();
             let n = f.rotation * Vector3::z() * outward;
-            let facing = n.dot(&(eye - c).normalize());
-            if facing > 0.0 {
-                let w = std::f64::consts::PI * radius * radius * facing;
-                centre += c.coords * w;
-                weight += w;
+            let (e1, e2) = (f.rotation * Vector3::x(), f.rotation * Vector3::y());
+            let cell = std::f64::consts::PI * radius * radius
+                / (CAP_RINGS * AROUND_SAMPLES) as f64;
+            for ring in 0..CAP_RINGS {
+                let rho = radius * ((ring as f64 + 0.5) / CAP_RINGS as f64).sqrt();
+                for (cos, sin) in &self.around {
+                    let p = c + (e1 * *cos + e2 * *sin) * rho;
+                    acc.add(&self.camera, &p, &n, &eye, cell);
+                }
             }
         }
-        let point = if weight > 0.0 {
-            Point3::from(centre / weight)
-        } else {
-            axis
-        };
-        self.camera.project(&point)
+        acc.finish()
     }
 
     /// Band `i`'s neutral-axis point for `pose`.
@@ -236,22 +383,29 @@ impl BodyModel {
         &self,
         state: &BodyState,
         step: &DVector<f64>,
-        observed: &[Option<Point2<f64>>],
+        observed: &[Option<BandObservation>],
         settings: &FitSettings,
     ) -> DVector<f64> {
         let pose = state.pose(self.geometry);
         let mut r = Vec::with_capacity(2 * observed.len() + self.floor_s.len() + 1 + step.len());
         for (i, obs) in observed.iter().enumerate() {
-            if let Some(obs) = obs {
-                match self.predict_band(&pose, i) {
-                    Some(p) => {
-                        r.push((p.x - obs.x) / PIXEL_SIGMA);
-                        r.push((p.y - obs.y) / PIXEL_SIGMA);
+            let Some(obs) = obs else { continue };
+            let app = self.appearance(&pose, i);
+            match app {
+                Some(a) => {
+                    r.push((a.centre.x - obs.centre.x) / PIXEL_SIGMA);
+                    r.push((a.centre.y - obs.centre.y) / PIXEL_SIGMA);
+                }
+                None => r.extend([1e3, 1e3]),
+            }
+            if let Some(c) = obs.cov.filter(|_| settings.shape) {
+                match app {
+                    Some(a) => {
+                        r.push((a.cov[0] + BLUR_VARIANCE - c[0]) / COV_SIGMA);
+                        r.push(std::f64::consts::SQRT_2 * (a.cov[1] - c[1]) / COV_SIGMA);
+                        r.push((a.cov[2] + BLUR_VARIANCE - c[2]) / COV_SIGMA);
                     }
-                    None => {
-                        r.push(1e3);
-                        r.push(1e3);
-                    }
+                    None => r.extend([1e3, 1e3, 1e3]),
                 }
             }
         }
@@ -288,62 +442,11 @@ impl BodyModel {
     pub fn fit(
         &self,
         start: &BodyState,
-        observed: &[Option<Point2<f64>>],
+        observed: &[Option<BandObservation>],
         settings: &FitSettings,
     ) -> BodyFit {
-        let max_iterations = settings.iterations;
-        let m = start.params();
-        // Parameters are the step from `start`; the prior pulls the step towards 0.
-        let mut x = DVector::zeros(m);
         let eval = |x: &DVector<f64>| self.residuals(&start.stepped(x), x, observed, settings);
-        let mut r = eval(&x);
-        let mut cost = r.norm_squared();
-        let mut lambda = 1e-3;
-        let mut iterations = 0;
-        while iterations < max_iterations {
-            iterations += 1;
-            let mut jac = DMatrix::zeros(r.len(), m);
-            for k in 0..m {
-                let h = if k < m - 3 { 1e-7 } else { 1e-6 };
-                let mut xk = x.clone();
-                xk[k] += h;
-                let rk = eval(&xk);
-                jac.set_column(k, &((rk - &r) / h));
-            }
-            let a = jac.transpose() * &jac;
-            let g = jac.transpose() * &r;
-            let mut improved = false;
-            for _ in 0..8 {
-                let mut damped = a.clone();
-                for k in 0..m {
-                    damped[(k, k)] += lambda * a[(k, k)].max(1e-9);
-                }
-                let Some(chol) = damped.cholesky() else {
-                    lambda *= 10.0;
-                    continue;
-                };
-                let delta = chol.solve(&(-&g));
-                let x_new = &x + &delta;
-                let r_new = eval(&x_new);
-                let c_new = r_new.norm_squared();
-                if c_new.is_finite() && c_new < cost {
-                    let gain = cost - c_new;
-                    x = x_new;
-                    r = r_new;
-                    cost = c_new;
-                    lambda = (lambda / 3.0).max(1e-9);
-                    improved = true;
-                    if gain < 1e-9 * cost || cost < 1e-12 || delta.norm() < 1e-10 {
-                        iterations = max_iterations;
-                    }
-                    break;
-                }
-                lambda *= 4.0;
-            }
-            if !improved {
-                break;
-            }
-        }
+        let (x, iterations) = minimise(start.params(), eval, settings.iterations);
         let state = start.stepped(&x);
         let pose = state.pose(self.geometry);
         let residuals_px: Vec<Option<f64>> = observed
@@ -353,7 +456,7 @@ impl BodyModel {
                 let obs = obs.as_ref()?;
                 Some(
                     self.predict_band(&pose, i)
-                        .map_or(1e3, |p| (p - obs).norm()),
+                        .map_or(1e3, |p| (p - obs.centre).norm()),
                 )
             })
             .collect();
@@ -369,6 +472,35 @@ impl BodyModel {
             rms_px,
             iterations,
         }
+    }
+
+    /// The fit's cost (sum of squared normalised residuals, no prior) of `state`.
+    pub fn cost(
+        &self,
+        state: &BodyState,
+        observed: &[Option<BandObservation>],
+        settings: &FitSettings,
+    ) -> f64 {
+        self.residuals(state, &DVector::zeros(state.params()), observed, settings)
+            .norm_squared()
+    }
+
+    /// The state whose bands' neutral-axis points are nearest `targets` (m), from
+    /// `start` (to recover a known body from its band points).
+    pub fn fit_points(&self, start: &BodyState, targets: &[Point3<f64>]) -> BodyState {
+        let eval = |x: &DVector<f64>| {
+            let pose = start.stepped(x).pose(self.geometry);
+            let r: Vec<f64> = targets
+                .iter()
+                .enumerate()
+                .flat_map(|(i, t)| {
+                    let p = self.band_point(&pose, i);
+                    [(p.x - t.x) * 1e3, (p.y - t.y) * 1e3, (p.z - t.z) * 1e3]
+                })
+                .collect();
+            DVector::from_vec(r)
+        };
+        start.stepped(&minimise(start.params(), eval, 200).0)
     }
 
     /// A straight body on the floor through band points seen on the floor: its base at
@@ -397,14 +529,14 @@ impl BodyModel {
     /// (a chain bends into place one section after another).
     pub fn fit_from_scratch(
         &self,
-        observed: &[Option<Point2<f64>>],
+        observed: &[Option<BandObservation>],
         floor_points: &[(usize, Point3<f64>)],
     ) -> Option<BodyFit> {
         let mut state = self.straight_start(floor_points)?;
         let n = observed.len();
         let mut upto = 4;
         loop {
-            let subset: Vec<Option<Point2<f64>>> = observed
+            let subset: Vec<Option<BandObservation>> = observed
                 .iter()
                 .enumerate()
                 .map(|(i, o)| if i < upto { *o } else { None })
@@ -471,13 +603,19 @@ pub(crate) mod tests {
             let model = model(tilt);
             let truth = truth_state(&model);
             let pose = truth.pose(model.geometry);
-            let observed: Vec<Option<Point2<f64>>> =
-                (0..13).map(|i| model.predict_band(&pose, i)).collect();
+            let observed: Vec<Option<BandObservation>> = (0..13)
+                .map(|i| {
+                    model.appearance(&pose, i).map(|a| BandObservation {
+                        centre: a.centre,
+                        cov: Some(a.cov),
+                    })
+                })
+                .collect();
             // Start from the bands on the floor, as the tracker does.
             let floor: Vec<(usize, Point3<f64>)> = observed
                 .iter()
                 .enumerate()
-                .filter_map(|(i, o)| Some((i, model.camera.pixel_to_plane(o.as_ref()?, 0.02)?)))
+                .filter_map(|(i, o)| Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?)))
                 .collect();
             let fit = model.fit_from_scratch(&observed, &floor).expect("fit");
             let fitted = fit.state.pose(model.geometry);

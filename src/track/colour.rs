@@ -210,6 +210,8 @@ pub struct Refined {
     pub centre: Point2<f64>,
     /// Number of band pixels in the window.
     pub pixels: usize,
+    /// Covariance `[uu, uv, vv]` of those pixels (px²).
+    pub cov: [f64; 3],
 }
 
 /// Mean of the pixels of class `class` within `radius` of `start`, re-centred on it
@@ -240,6 +242,7 @@ pub fn refine_centre(
             ((centre.y + radius).ceil() as i64).min(h - 1),
         );
         let (mut n, mut su, mut sv) = (0usize, 0.0, 0.0);
+        let (mut suu, mut suv, mut svv) = (0.0, 0.0, 0.0);
         for v in v0..=v1 {
             let dv = v as f64 - centre.y;
             let row = (v * w) as usize;
@@ -251,18 +254,27 @@ pub fn refine_centre(
                 let p = (row + u as usize) * 3;
                 if table.class_bgr(&frame.bgr[p..p + 3]) == class {
                     n += 1;
-                    su += u as f64;
-                    sv += v as f64;
+                    su += du;
+                    sv += dv;
+                    suu += du * du;
+                    suv += du * dv;
+                    svv += dv * dv;
                 }
             }
         }
         if n < min_pixels.max(1) {
             return None;
         }
-        let next = Point2::new(su / n as f64, sv / n as f64);
+        let k = n as f64;
+        let (mu, mv) = (su / k, sv / k);
+        let next = Point2::new(centre.x + mu, centre.y + mv);
         let moved = (next - centre).norm();
         centre = next;
-        last = Some(Refined { centre, pixels: n });
+        last = Some(Refined {
+            centre,
+            pixels: n,
+            cov: [suu / k - mu * mu, suv / k - mu * mv, svv / k - mv * mv],
+        });
         if moved < 0.02 {
             break;
         }
