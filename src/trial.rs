@@ -149,8 +149,14 @@ pub fn run(
     let mut partial = false;
     if let Some(e) = &info.decode_error {
         partial = true;
-        warnings.push(format!("decoding stopped after {} frames: {e}", info.decoded));
-    } else if info.container_frames > 0 && info.decoded + 1 < info.container_frames && options.track.end_s.is_none() {
+        warnings.push(format!(
+            "decoding stopped after {} frames: {e}",
+            info.decoded
+        ));
+    } else if info.container_frames > 0
+        && info.decoded + 1 < info.container_frames
+        && options.track.end_s.is_none()
+    {
         partial = true;
         warnings.push(format!(
             "the video ended after {} of the {} frames its container announces: truncated? (the frames that decoded are analysed)",
@@ -187,11 +193,21 @@ pub fn run(
     }
     let fps = info.fps;
     let centroids: Vec<Option<Point2<f64>>> = frames.iter().map(|f| f.centroid).collect();
-    let filled = motion::fill_gaps(&centroids, |a, b, f| Point2::from(a.coords.lerp(&b.coords, f)))
-        .unwrap_or_default();
+    let filled = motion::fill_gaps(&centroids, |a, b, f| {
+        Point2::from(a.coords.lerp(&b.coords, f))
+    })
+    .unwrap_or_default();
     let window = (VELOCITY_WINDOW_S * fps).round() as usize;
-    let vx = motion::savitzky_golay_velocity(&filled.iter().map(|p| p.x).collect::<Vec<_>>(), fps, window);
-    let vy = motion::savitzky_golay_velocity(&filled.iter().map(|p| p.y).collect::<Vec<_>>(), fps, window);
+    let vx = motion::savitzky_golay_velocity(
+        &filled.iter().map(|p| p.x).collect::<Vec<_>>(),
+        fps,
+        window,
+    );
+    let vy = motion::savitzky_golay_velocity(
+        &filled.iter().map(|p| p.y).collect::<Vec<_>>(),
+        fps,
+        window,
+    );
     let velocities = frames
         .iter()
         .enumerate()
@@ -202,14 +218,24 @@ pub fn run(
         None => {
             let joints: Vec<Option<Vec<f64>>> = frames
                 .iter()
-                .map(|f| f.joints.as_ref().map(|j| j.iter().flat_map(|q| [q.l1, q.l2]).collect()))
+                .map(|f| {
+                    f.joints
+                        .as_ref()
+                        .map(|j| j.iter().flat_map(|q| [q.l1, q.l2]).collect())
+                })
                 .collect();
             let signal = motion::fill_gaps(&joints, |a, b, f| {
-                a.iter().zip(b).map(|(x, y)| x + (y - x) * f).collect::<Vec<f64>>()
+                a.iter()
+                    .zip(b)
+                    .map(|(x, y)| x + (y - x) * f)
+                    .collect::<Vec<f64>>()
             });
             let estimated = signal.and_then(|s| motion::estimate_frequency(&s, fps));
             if estimated.is_none() {
-                warnings.push("no gait period found in the body's shape (give --freq): no cycle velocity".into());
+                warnings.push(
+                    "no gait period found in the body's shape (give --freq): no cycle velocity"
+                        .into(),
+                );
             }
             estimated.map(|f| (f, FrequencySource::Estimated))
         }

@@ -29,7 +29,9 @@ fn mode(counts: &[usize]) -> Option<usize> {
     for &c in counts {
         *h.entry(c).or_default() += 1;
     }
-    h.into_iter().max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0))).map(|(k, _)| k)
+    h.into_iter()
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))
+        .map(|(k, _)| k)
 }
 
 fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn std::error::Error>> {
@@ -44,8 +46,11 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
         freq_hz: freq,
         ..TrialOptions::default()
     };
-    let trial = trial::run(&video.clone(), &layout, &robot, &options, |_, _, _, _| Ok(()))?;
-    let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json"))?)?;
+    let trial = trial::run(&video.clone(), &layout, &robot, &options, |_, _, _, _| {
+        Ok(())
+    })?;
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json"))?)?;
     let tvx = truth["vx"].as_f64().ok_or("vx")?;
     let tvy = truth["vy"].as_f64().ok_or("vy")?;
     // truth.csv: frame,time_s,marker,x,y,z,contact
@@ -56,7 +61,10 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
         let row = row?;
         let frame: u64 = row[0].parse()?;
         let marker: usize = row[2].parse()?;
-        bands.insert((frame, marker), [row[3].parse()?, row[4].parse()?, row[5].parse()?]);
+        bands.insert(
+            (frame, marker),
+            [row[3].parse()?, row[4].parse()?, row[5].parse()?],
+        );
     }
     let mut counts_reader = csv::Reader::from_path(dir.join("truth_contacts.csv")).ok();
     if let Some(r) = counts_reader.as_mut() {
@@ -71,7 +79,9 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
     let (mut agree, mut compared) = (0, 0);
     for f in &trial.frames {
         for (i, b) in f.bands.iter().enumerate() {
-            let (Some(b), Some(t)) = (b, bands.get(&(f.frame, i))) else { continue };
+            let (Some(b), Some(t)) = (b, bands.get(&(f.frame, i))) else {
+                continue;
+            };
             let d2 = (b.floor.x - t[0]).powi(2) + (b.floor.y - t[1]).powi(2);
             sq[i].0 += d2;
             sq[i].1 += 1;
@@ -94,17 +104,31 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
     }
     eprintln!(
         "per band rms: {:?}",
-        sq.iter().map(|(s, k)| ((s / (*k).max(1) as f64).sqrt() * 100.0).round() / 100.0).collect::<Vec<_>>()
+        sq.iter()
+            .map(|(s, k)| ((s / (*k).max(1) as f64).sqrt() * 100.0).round() / 100.0)
+            .collect::<Vec<_>>()
     );
     let rms: Vec<f64> = trial.frames.iter().filter_map(|f| f.fit_rms_px).collect();
-    eprintln!("fit rms median {:?}, tracked {} of {}, restarts {}", rms.get(rms.len() / 2), rms.len(), trial.frames.len(), trial.restarts);
+    eprintln!(
+        "fit rms median {:?}, tracked {} of {}, restarts {}",
+        rms.get(rms.len() / 2),
+        rms.len(),
+        trial.frames.len(),
+        trial.restarts
+    );
     if let Some(cam) = trial.calibration.camera.as_ref() {
         let f = &trial.frames[0];
         for (i, b) in f.bands.iter().enumerate() {
             if let (Some(b), Some(t)) = (b, bands.get(&(f.frame, i))) {
                 let p = cam.model.project(&nalgebra::Point3::new(t[0], t[1], t[2]));
                 let q = cam.model.project(&b.floor);
-                eprintln!("band {i}: observed {:.1},{:.1} truth axis {:?} fitted axis {:?}", b.pixel.x, b.pixel.y, p.map(|p| format!("{:.1},{:.1}", p.x, p.y)), q.map(|p| format!("{:.1},{:.1}", p.x, p.y)));
+                eprintln!(
+                    "band {i}: observed {:.1},{:.1} truth axis {:?} fitted axis {:?}",
+                    b.pixel.x,
+                    b.pixel.y,
+                    p.map(|p| format!("{:.1},{:.1}", p.x, p.y)),
+                    q.map(|p| format!("{:.1},{:.1}", p.x, p.y))
+                );
             }
         }
     }
@@ -119,34 +143,135 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
                 nalgebra::Point3::new(t[0] * metres, t[1] * metres, t[2] * metres)
             })
             .collect();
-        let pts: Vec<(usize, nalgebra::Point3<f64>)> = targets.iter().copied().enumerate().collect();
+        let pts: Vec<(usize, nalgebra::Point3<f64>)> =
+            targets.iter().copied().enumerate().collect();
         let start = model.straight_start(&pts).ok_or("start")?;
         let truth_state = model.fit_points(&start, &targets);
         let pose = truth_state.pose(model.geometry);
-        let worst = (0..n).map(|i| (model.band_point(&pose, i) - targets[i]).norm()).fold(0.0, f64::max);
+        let worst = (0..n)
+            .map(|i| (model.band_point(&pose, i) - targets[i]).norm())
+            .fold(0.0, f64::max);
         eprintln!("truth pose recovered to {:.3} mm", worst * 1e3);
         let frame0 = srs_track::video::read_frame(&video, 0)?;
         let obs = tracker.observe(&frame0, &truth_state);
-        let floor: Vec<(usize, nalgebra::Point3<f64>)> = obs.iter().enumerate().filter_map(|(i, o)| Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?))).collect();
+        let floor: Vec<(usize, nalgebra::Point3<f64>)> = obs
+            .iter()
+            .enumerate()
+            .filter_map(|(i, o)| Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?)))
+            .collect();
         let scratch = model.fit_from_scratch(&obs, &floor).ok_or("scratch")?;
         for shape in [false, true] {
-            let settings = srs_track::track::body::FitSettings { shape, ..Default::default() };
+            let settings = srs_track::track::body::FitSettings {
+                shape,
+                ..Default::default()
+            };
             let polished = model.fit(&scratch.state, &obs, &settings);
             let from_truth = model.fit(&truth_state, &obs, &settings);
-            eprintln!("shape {shape}: cost at truth {:.1}, fit from truth {:.1}, fit from scratch {:.1}", model.cost(&truth_state, &obs, &settings), model.cost(&from_truth.state, &obs, &settings), model.cost(&polished.state, &obs, &settings));
+            let bends = |st: &srs_track::track::body::BodyState| {
+                st.joints
+                    .iter()
+                    .map(|j| {
+                        let (p, t) = j.bend(0.013);
+                        format!("({p:.2},{t:.2})")
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            eprintln!(
+                "  truth bends {} | scratch {} | from truth {}",
+                bends(&truth_state),
+                bends(&polished.state),
+                bends(&from_truth.state)
+            );
+            let res = |st: &srs_track::track::body::BodyState| {
+                let p = st.pose(model.geometry);
+                obs.iter()
+                    .enumerate()
+                    .map(|(i, o)| {
+                        o.map_or("-".to_string(), |o| {
+                            format!(
+                                "{:.2}",
+                                (model.predict_band(&p, i).unwrap_or_default() - o.centre).norm()
+                            )
+                        })
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            eprintln!(
+                "  residuals truth {} | scratch {}",
+                res(&truth_state),
+                res(&polished.state)
+            );
+            eprintln!(
+                "shape {shape}: cost at truth {:.1}, fit from truth {:.1}, fit from scratch {:.1}",
+                model.cost(&truth_state, &obs, &settings),
+                model.cost(&from_truth.state, &obs, &settings),
+                model.cost(&polished.state, &obs, &settings)
+            );
         }
         for (i, b) in f.bands.iter().enumerate() {
             if let Some(b) = b {
                 let a = model.appearance(&pose, i).ok_or("app")?;
-                eprintln!("band {i}: observed - predicted at truth = {:.2?}", b.pixel - a.centre);
+                eprintln!(
+                    "band {i}: observed - predicted at truth = {:.2?}",
+                    b.pixel - a.centre
+                );
             }
         }
     }
+    for f in &trial.frames {
+        let e12 = match (&f.bands[n - 1], bands.get(&(f.frame, n - 1))) {
+            (Some(b), Some(t)) => format!(
+                "{:.1}",
+                ((b.floor.x - t[0]).powi(2) + (b.floor.y - t[1]).powi(2)).sqrt()
+            ),
+            _ => "-".into(),
+        };
+        let det = f
+            .bands
+            .iter()
+            .flatten()
+            .filter(|b| b.status == srs_track::track::BandStatus::Detected)
+            .count();
+        let errs: Vec<String> = f
+            .bands
+            .iter()
+            .enumerate()
+            .map(|(i, b)| match (b, bands.get(&(f.frame, i))) {
+                (Some(b), Some(t)) => format!(
+                    "{:.0}",
+                    10.0 * ((b.floor.x - t[0]).powi(2) + (b.floor.y - t[1]).powi(2)).sqrt()
+                ),
+                _ => "-".into(),
+            })
+            .collect();
+        let e12 = format!("{e12} mm: {}", errs.join(" "));
+        eprintln!(
+            "frame {}: rms {:?} detected {det} tip error {e12}",
+            f.frame,
+            f.fit_rms_px.map(|r| (r * 100.0).round() / 100.0)
+        );
+    }
     for f in trial.frames.iter().step_by(45) {
-        let line: Vec<String> = f.bands.iter().enumerate().map(|(i, b)| match (b, bands.get(&(f.frame, i))) {
-            (Some(b), Some(t)) => format!("{i}:{:.1}/{:.1}{}", b.floor.z, t[2], if b.status == srs_track::track::BandStatus::Detected {""} else {"*"}),
-            _ => format!("{i}:-"),
-        }).collect();
+        let line: Vec<String> = f
+            .bands
+            .iter()
+            .enumerate()
+            .map(|(i, b)| match (b, bands.get(&(f.frame, i))) {
+                (Some(b), Some(t)) => format!(
+                    "{i}:{:.1}/{:.1}{}",
+                    b.floor.z,
+                    t[2],
+                    if b.status == srs_track::track::BandStatus::Detected {
+                        ""
+                    } else {
+                        "*"
+                    }
+                ),
+                _ => format!("{i}:-"),
+            })
+            .collect();
         eprintln!("frame {} z fit/true: {}", f.frame, line.join(" "));
     }
     let worst_band_rms = sq

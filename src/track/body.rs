@@ -20,7 +20,7 @@
 //! The pose is updated as `R·exp([ω]ₓ)` about the previous rotation, so the fit has
 //! no gimbal lock whatever the body's heading.
 
-use nalgebra::{DMatrix, DVector, IsometryMatrix3, Point2, Point3, Rotation3, Vector3};
+use nalgebra::{DMatrix, DVector, IsometryMatrix3, Matrix3, Point2, Point3, Rotation3, Vector3};
 
 use crate::camera::Camera;
 use crate::model::kinematics::{RobotGeometry, RobotPose, SectionJoints};
@@ -35,10 +35,12 @@ pub const REST_SIGMA_M: f64 = 0.001;
 const FLOOR_SAMPLE_M: f64 = 0.02;
 /// Prior scales: joints (m), position (m), rotation (rad).
 const PRIOR_SCALES: [f64; 3] = [0.05, 1.0, 2.0];
+/// Spread of the random bends tried on a fresh start (rad).
+pub const RANDOM_BEND_RAD: f64 = 0.5;
 /// Samples along a band for its appearance.
-pub const ALONG_SAMPLES: usize = 8;
+pub const ALONG_SAMPLES: usize = 16;
 /// Samples around the skin for a band's appearance.
-pub const AROUND_SAMPLES: usize = 48;
+pub const AROUND_SAMPLES: usize = 96;
 /// Equal-area rings of an end cap.
 const CAP_RINGS: usize = 2;
 /// Standard deviation of a band's measured image covariance entries (px²).
@@ -77,7 +79,14 @@ struct Moments {
 }
 
 impl Moments {
-    fn add(&mut self, camera: &Camera, p: &Point3<f64>, n: &Vector3<f64>, eye: &Point3<f64>, area: f64) {
+    fn add(
+        &mut self,
+        camera: &Camera,
+        p: &Point3<f64>,
+        n: &Vector3<f64>,
+        eye: &Point3<f64>,
+        area: f64,
+    ) {
         let view = eye - p;
         let d2 = view.norm_squared();
         let facing = n.dot(&view);
@@ -318,18 +327,106 @@ impl BodyModel {
         self.appearance(pose, i).map(|a| a.centre)
     }
 
-    /// How band `i` appears for `pose`: the centre and covariance of the projected
-    /// area of its visible half ring and, for a band at an end of the body, of the end
-    /// cap painted with it where the camera sees the cap. The surface is sampled
-    /// ([`ALONG_SAMPLES`] × [`AROUND_SAMPLES`], the cap in equal-area rings), each
-    /// sample weighted by its area as seen from the camera (`n·v / |v|³`).
+    /// How band `i` appears for `pose`, in closed form: the visible half ring is a
+    /// short cylinder seen from the side, its area as seen from the camera weighted by
+    /// `cos ψ` around the tube, so its centre sits `(π/4)·ρ` off the axis towards the
+    /// camera, with second moments `L²/12` along the tube, `ρ²(2/3 − π²/16)` towards
+    /// the camera and `ρ²/3` across; an end band adds its cap, a disc (`ρ²/4` in its
+    /// plane), weighted by its area facing the camera. The mixture's mean is
+    /// projected, its covariance carried through the projection's Jacobian.
     pub fn appearance(&self, pose: &RobotPose, i: usize) -> Option<Appearance> {
         let (a, b) = self.paint[i];
         let radius = self.geometry.radius;
         let eye = self.camera.centre();
+        let mut parts: Vec<(f64, Vector3<f64>, Matrix3<f64>)> = Vec::with_capacity(2);
+        let frame = pose.frame_at_arc_length((a + b) / 2.0);
+        let c = (frame * Point3::origin()).coords;
+        let t = frame.rotation * Vector3::z();
+        let view = eye.coords - c;
+        let dist2 = view.norm_squared();
+        let d = view / dist2.sqrt();
+        let across = d - t * d.dot(&t);
+        let sin = across.norm();
+        if sin > 1e-6 {
+            let nv = across / sin;
+            let bv = t.cross(&nv);
+            let len = b - a;
+            let r2 = radius * radius;
+            let cov = t * t.transpose() * (len * len / 12.0)
+                + nv * nv.transpose() * (r2 * (2.0 / 3.0 - std::f64::consts::PI.powi(2) / 16.0))
+                + bv * bv.transpose() * (r2 / 3.0);
+            parts.push((
+                2.0 * radius * len * sin / dist2,
+                c + nv * (std::f64::consts::FRAC_PI_4 * radius),
+                cov,
+            ));
+        }
+        let length = self.geometry.total_length();
+        for (end, outward) in [(0.0, -1.0), (length, 1.0)] {
+            if (a - end).abs() > 1e-9 && (b - end).abs() > 1e-9 {
+                continue;
+            }
+            let f = pose.frame_at_arc_length(end);
+            let centre = (f * Point3::origin()).coords;
+            let n = f.rotation * Vector3::z() * outward;
+            let view = eye.coords - centre;
+            let dist2 = view.norm_squared();
+            let facing = n.dot(&view) / dist2.sqrt();
+            if facing > 0.0 {
+                let cov = (Matrix3::identity() - n * n.transpose()) * (radius * radius / 4.0);
+                parts.push((
+                    std::f64::consts::PI * radius * radius * facing / dist2,
+                    centre,
+                    cov,
+                ));
+            }
+        }
+        let total: f64 = parts.iter().map(|p| p.0).sum();
+        if total <= 0.0 {
+            return None;
+        }
+        let mean = parts
+            .iter()
+            .fold(Vector3::zeros(), |acc, p| acc + p.1 * p.0)
+            / total;
+        let cov = parts.iter().fold(Matrix3::zeros(), |acc, p| {
+            let dm = p.1 - mean;
+            acc + (p.2 + dm * dm.transpose()) * p.0
+        }) / total;
+        let centre = self.camera.project(&Point3::from(mean))?;
+        // The projection's Jacobian by central differences (1 mm).
+        let h = 1e-3;
+        let mut jac = nalgebra::Matrix2x3::zeros();
+        for k in 0..3 {
+            let mut step = Vector3::zeros();
+            step[k] = h;
+            let plus = self.camera.project(&Point3::from(mean + step))?;
+            let minus = self.camera.project(&Point3::from(mean - step))?;
+            jac.set_column(k, &((plus - minus) / (2.0 * h)));
+        }
+        let img = jac * cov * jac.transpose();
+        Some(Appearance {
+            centre,
+            cov: [
+                img[(0, 0)] + PIXEL_VARIANCE,
+                img[(0, 1)],
+                img[(1, 1)] + PIXEL_VARIANCE,
+            ],
+        })
+    }
+
+    /// How band `i` appears for `pose`, by sampling: the centre and covariance of the projected
+    /// area of its visible half ring and, for a band at an end of the body, of the end
+    /// cap painted with it where the camera sees the cap. The surface is sampled
+    /// ([`ALONG_SAMPLES`] × [`AROUND_SAMPLES`], the cap in equal-area rings), each
+    /// sample weighted by its area as seen from the camera (`n·v / |v|³`).
+    pub fn appearance_sampled(&self, pose: &RobotPose, i: usize) -> Option<Appearance> {
+        let (a, b) = self.paint[i];
+        let radius = self.geometry.radius;
+        let eye = self.camera.centre();
         let mut acc = Moments::default();
-        let patch = (b - a) / ALONG_SAMPLES as f64 * std::f64::consts::TAU * radius
-            / AROUND_SAMPLES as f64;
+        let patch =
+            (b - a) / ALONG_SAMPLES as f64 * std::f64::consts::TAU * radius / AROUND_SAMPLES as f64;
         for k in 0..ALONG_SAMPLES {
             let s = a + (b - a) * (k as f64 + 0.5) / ALONG_SAMPLES as f64;
             let f = pose.frame_at_arc_length(s);
@@ -350,8 +447,7 @@ impl BodyModel {
             let c = f * Point3::origin();
             let n = f.rotation * Vector3::z() * outward;
             let (e1, e2) = (f.rotation * Vector3::x(), f.rotation * Vector3::y());
-            let cell = std::f64::consts::PI * radius * radius
-                / (CAP_RINGS * AROUND_SAMPLES) as f64;
+            let cell = std::f64::consts::PI * radius * radius / (CAP_RINGS * AROUND_SAMPLES) as f64;
             for ring in 0..CAP_RINGS {
                 let rho = radius * ((ring as f64 + 0.5) / CAP_RINGS as f64).sqrt();
                 for (cos, sin) in &self.around {
@@ -488,19 +584,29 @@ impl BodyModel {
     /// The state whose bands' neutral-axis points are nearest `targets` (m), from
     /// `start` (to recover a known body from its band points).
     pub fn fit_points(&self, start: &BodyState, targets: &[Point3<f64>]) -> BodyState {
-        let eval = |x: &DVector<f64>| {
-            let pose = start.stepped(x).pose(self.geometry);
-            let r: Vec<f64> = targets
-                .iter()
-                .enumerate()
-                .flat_map(|(i, t)| {
-                    let p = self.band_point(&pose, i);
-                    [(p.x - t.x) * 1e3, (p.y - t.y) * 1e3, (p.z - t.z) * 1e3]
-                })
-                .collect();
-            DVector::from_vec(r)
-        };
-        start.stepped(&minimise(start.params(), eval, 200).0)
+        let mut state = start.clone();
+        let mut upto = 4.min(targets.len());
+        loop {
+            let from = state.clone();
+            let eval = |x: &DVector<f64>| {
+                let pose = from.stepped(x).pose(self.geometry);
+                let r: Vec<f64> = targets[..upto]
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(i, t)| {
+                        let p = self.band_point(&pose, i);
+                        [(p.x - t.x) * 1e3, (p.y - t.y) * 1e3, (p.z - t.z) * 1e3]
+                    })
+                    .chain(x.iter().map(|v| v * 1e-3))
+                    .collect();
+                DVector::from_vec(r)
+            };
+            state = from.stepped(&minimise(from.params(), eval, 200).0);
+            if upto == targets.len() {
+                return state;
+            }
+            upto = (upto + 3).min(targets.len());
+        }
     }
 
     /// A straight body on the floor through band points seen on the floor: its base at
@@ -541,16 +647,127 @@ impl BodyModel {
                 .enumerate()
                 .map(|(i, o)| if i < upto { *o } else { None })
                 .collect();
-            let f = self.fit(&state, &subset, &FitSettings::from_scratch());
-            eprintln!("  upto {upto}: rms {:.3} it {}", f.rms_px, f.iterations);
-            state = f.state;
+            state = self
+                .fit(&state, &subset, &FitSettings::from_scratch())
+                .state;
             if upto >= n {
                 break;
             }
             upto = (upto + 3).min(n);
         }
         // Final polish with everything, restarting the prior from the last fit.
-        Some(self.fit(&state, observed, &FitSettings::default()))
+        let fit = self.fit(&state, observed, &FitSettings::default());
+        let fit = self.best_mirror(fit, observed);
+        Some(self.best_of_random(fit, observed, 40, 1))
+    }
+
+    /// The best of `fit` and fits from `starts` random bends around it (each section's
+    /// curvature vector moved by N(0, [`RANDOM_BEND_RAD`]²) per component, seeded):
+    /// a wider search than [`BodyModel::best_mirror`], for a fresh start.
+    pub fn best_of_random(
+        &self,
+        fit: BodyFit,
+        observed: &[Option<BandObservation>],
+        starts: usize,
+        seed: u64,
+    ) -> BodyFit {
+        use rand::SeedableRng;
+        use rand_distr::Distribution;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let normal =
+            rand_distr::Normal::new(0.0, RANDOM_BEND_RAD).unwrap_or_else(|_| unreachable!());
+        let settings = FitSettings::default();
+        let r = self.geometry.actuator_radius;
+        let mut best_cost = self.cost(&fit.state, observed, &settings);
+        let mut best = fit;
+        for _ in 0..starts {
+            let mut state = best.state.clone();
+            for j in state.joints.iter_mut() {
+                let (u, v) = j.curvature(r);
+                *j = SectionJoints::from_curvature(
+                    u + normal.sample(&mut rng),
+                    v + normal.sample(&mut rng),
+                    r,
+                );
+            }
+            let candidate = self.fit(&state, observed, &settings);
+            let cost = self.cost(&candidate.state, observed, &settings);
+            if cost < best_cost {
+                best_cost = cost;
+                best = candidate;
+            }
+        }
+        best
+    }
+
+    /// `state` with section `k`'s bend mirrored through the plane of its tangent and
+    /// the camera's line of sight: nearly the same image, the bend towards the camera
+    /// turned away from it (or back). The first section is mirrored about its tip so
+    /// that the rest of the body stays where it is; any other, about its base.
+    pub fn mirror_section(&self, state: &BodyState, k: usize) -> BodyState {
+        let g = self.geometry;
+        let pose = state.pose(g);
+        let pitch = g.section_length + g.section_gap;
+        let base = pose.frame_at_arc_length(k as f64 * pitch);
+        let mid = pose.frame_at_arc_length(k as f64 * pitch + g.section_length / 2.0);
+        let t = base.rotation * Vector3::z();
+        let d = (self.camera.centre() - mid * Point3::origin()).normalize();
+        let across = d - t * d.dot(&t);
+        if across.norm() < 1e-9 {
+            return state.clone();
+        }
+        let e = across.normalize();
+        let (u, v) = state.joints[k].curvature(g.actuator_radius);
+        let bend = base.rotation * Vector3::new(u, v, 0.0);
+        let mirrored = base.rotation.inverse() * (bend - e * (2.0 * bend.dot(&e)));
+        let mut out = state.clone();
+        out.joints[k] = SectionJoints::from_curvature(mirrored.x, mirrored.y, g.actuator_radius);
+        if k == 0 {
+            // Keep the first section's tip frame: base' = tip · S(q')⁻¹.
+            let old = crate::model::kinematics::section_frame(
+                state.joints[0],
+                1.0,
+                g.section_length,
+                g.actuator_radius,
+            );
+            let new = crate::model::kinematics::section_frame(
+                out.joints[0],
+                1.0,
+                g.section_length,
+                g.actuator_radius,
+            );
+            let b = IsometryMatrix3::from_parts(state.position.into(), state.rotation);
+            let b_new = b * old * new.inverse();
+            out.rotation = b_new.rotation;
+            out.position = b_new.translation.vector;
+        }
+        out
+    }
+
+    /// The best of `fit` and the fits from its mirror images (every subset of
+    /// sections mirrored): a single view cannot tell a bend towards the camera from
+    /// one away from it except through the bands' shapes and the floor, which the
+    /// local fit alone may not reach.
+    pub fn best_mirror(&self, fit: BodyFit, observed: &[Option<BandObservation>]) -> BodyFit {
+        let settings = FitSettings::default();
+        let n = self.geometry.sections;
+        let mut best_cost = self.cost(&fit.state, observed, &settings);
+        let mut best = fit;
+        for mask in 1u32..(1 << n) {
+            let mut state = best.state.clone();
+            for k in 0..n {
+                if mask & (1 << k) != 0 {
+                    state = self.mirror_section(&state, k);
+                }
+            }
+            let candidate = self.fit(&state, observed, &settings);
+            let cost = self.cost(&candidate.state, observed, &settings);
+            if cost < best_cost {
+                best_cost = cost;
+                best = candidate;
+            }
+        }
+        best
     }
 }
 
@@ -598,6 +815,26 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn closed_form_appearance_matches_sampling() {
+        for tilt in [0.0, 30.0, 60.0] {
+            let model = model(tilt);
+            let pose = truth_state(&model).pose(model.geometry);
+            for i in 0..13 {
+                let a = model.appearance(&pose, i).expect("visible");
+                let b = model.appearance_sampled(&pose, i).expect("visible");
+                // The closed form is a first-order projection of a straight band.
+                assert!((a.centre - b.centre).norm() < 0.1, "band {i}: {a:?} {b:?}");
+                for k in 0..3 {
+                    assert!(
+                        (a.cov[k] - b.cov[k]).abs() < 0.06 * b.cov[0].max(b.cov[2]),
+                        "band {i}: {a:?} {b:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn fit_recovers_a_lifted_body_from_its_bands() {
         for tilt in [0.0, 30.0] {
             let model = model(tilt);
@@ -615,7 +852,9 @@ pub(crate) mod tests {
             let floor: Vec<(usize, Point3<f64>)> = observed
                 .iter()
                 .enumerate()
-                .filter_map(|(i, o)| Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?)))
+                .filter_map(|(i, o)| {
+                    Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?))
+                })
                 .collect();
             let fit = model.fit_from_scratch(&observed, &floor).expect("fit");
             let fitted = fit.state.pose(model.geometry);

@@ -27,6 +27,9 @@ pub const MAX_BRIDGE_FRAMES: usize = 15;
 pub const OUTLIER_PX: f64 = 3.0;
 /// A frame's fit with a larger RMS residual is not used (px).
 pub const MAX_FIT_RMS_PX: f64 = 1.5;
+/// A frame whose fit is worse than this (px RMS), or misses more than two bands, is
+/// also tried from scratch; the better of the two is kept.
+pub const RESTART_RMS_PX: f64 = 0.8;
 /// Fewest bands seen to fit the body in a frame.
 pub const MIN_BANDS: usize = 6;
 /// Contact tolerance: skin within this of the floor touches it (m), as the model.
@@ -120,6 +123,14 @@ impl std::fmt::Debug for Tracker {
     }
 }
 
+/// How well a fit explains a frame: mean squared residual (px²) plus a penalty of
+/// 4 px² for each band it leaves unexplained.
+fn score((fit, observed): &(BodyFit, Vec<Option<BandObservation>>)) -> f64 {
+    let used = observed.iter().flatten().count();
+    let missing = observed.len() - used;
+    fit.rms_px * fit.rms_px + 4.0 * missing as f64 / observed.len().max(1) as f64
+}
+
 /// The bands' colours of `robot`: `(band colour, first colour)`.
 pub fn band_colours(robot: &RobotSpec) -> (Rgb, Option<Rgb>) {
     let parse = |s: &str| Rgb::parse(s).unwrap_or(Rgb([255, 255, 255]));
@@ -139,7 +150,11 @@ pub fn camera_in_metres(camera: &Camera, metres_per_unit: f64) -> Camera {
 
 impl Tracker {
     /// A tracker for `robot` seen by the calibrated camera.
-    pub fn new(robot: &RobotSpec, calibration: &FloorCalibration, metres_per_unit: f64) -> Result<Self> {
+    pub fn new(
+        robot: &RobotSpec,
+        calibration: &FloorCalibration,
+        metres_per_unit: f64,
+    ) -> Result<Self> {
         let camera = calibration.camera.as_ref().ok_or_else(|| {
             Error::InvalidArgument {
                 flag: "--calib".into(),
@@ -204,8 +219,10 @@ impl Tracker {
         let cands = colour::find_candidates(frame, &self.table, (0.08 * area).max(4.0), 6.0 * area);
         let r = self.model.geometry.radius;
         let cam = &self.model.camera;
-        let floor: Vec<Option<Point3<f64>>> =
-            cands.iter().map(|c| cam.pixel_to_plane(&c.centre, r)).collect();
+        let floor: Vec<Option<Point3<f64>>> = cands
+            .iter()
+            .map(|c| cam.pixel_to_plane(&c.centre, r))
+            .collect();
         let first_class = self.classes[0];
         let start = (0..cands.len())
             .filter(|&k| cands[k].class == first_class && floor[k].is_some())
@@ -268,10 +285,20 @@ impl Tracker {
                 centre: refined,
                 cov: None,
             });
-            floor.extend(self.model.camera.pixel_to_plane(&refined, r).map(|p| (i, p)));
+            floor.extend(
+                self.model
+                    .camera
+                    .pixel_to_plane(&refined, r)
+                    .map(|p| (i, p)),
+            );
         }
         let fit = self.model.fit_from_scratch(&observed, &floor)?;
-        eprintln!("start: chain {} rms {:.3} it {}", chain.len(), fit.rms_px, fit.iterations);
+        eprintln!(
+            "start: chain {} rms {:.3} it {}",
+            chain.len(),
+            fit.rms_px,
+            fit.iterations
+        );
         (fit.rms_px < 3.0 * MAX_FIT_RMS_PX).then_some(fit.state)
     }
 
@@ -285,7 +312,11 @@ impl Tracker {
     }
 
     /// Finds the bands near where the body predicts them.
-    fn measure(&self, frame: &Frame, predicted: &[Option<Point2<f64>>]) -> Vec<Option<BandObservation>> {
+    fn measure(
+        &self,
+        frame: &Frame,
+        predicted: &[Option<Point2<f64>>],
+    ) -> Vec<Option<BandObservation>> {
         let n = predicted.len();
         let mut found: Vec<Option<BandObservation>> = (0..n)
             .map(|i| {
@@ -299,7 +330,14 @@ impl Tracker {
                 let band_px = (self.band_area_m2.sqrt() * scale).max(2.0);
                 let radius = (0.45 * neighbour).min(2.0 * band_px).max(4.0);
                 let min_pixels = ((0.1 * self.band_area_m2 * scale * scale) as usize).max(3);
-                let r = colour::refine_centre(frame, &self.table, self.classes[i], p, radius, min_pixels)?;
+                let r = colour::refine_centre(
+                    frame,
+                    &self.table,
+                    self.classes[i],
+                    p,
+                    radius,
+                    min_pixels,
+                )?;
                 // The covariance is trusted when the window holds the whole blob.
                 let spread = r.cov[0].max(r.cov[2]).max(0.0).sqrt();
                 ((r.centre - p).norm() <= radius).then_some(BandObservation {
@@ -322,7 +360,11 @@ impl Tracker {
         found
     }
 
-    fn fit_checked(&self, start: &BodyState, observed: &mut [Option<BandObservation>]) -> Option<BodyFit> {
+    fn fit_checked(
+        &self,
+        start: &BodyState,
+        observed: &mut [Option<BandObservation>],
+    ) -> Option<BodyFit> {
         let mut fit = self.model.fit(start, observed, &FitSettings::default());
         for _ in 0..3 {
             let worst = fit
@@ -345,6 +387,106 @@ impl Tracker {
         (fit.rms_px <= MAX_FIT_RMS_PX).then_some(fit)
     }
 
+    /// Measures and fits one frame from the body's last state: the bands near their
+    /// predicted positions; then, if some were missed, again near where the fit to
+    /// the others puts them; then, for any still missing, the nearest unclaimed
+    /// band-coloured blob of the whole frame within reach.
+    fn follow(
+        &self,
+        frame: &Frame,
+        start: &BodyState,
+    ) -> Option<(BodyFit, Vec<Option<BandObservation>>)> {
+        self.follow_from(frame, start, &self.predicted)
+    }
+
+    fn follow_from(
+        &self,
+        frame: &Frame,
+        start: &BodyState,
+        first_guess: &[Option<Point2<f64>>],
+    ) -> Option<(BodyFit, Vec<Option<BandObservation>>)> {
+        let n = self.model.band_s.len();
+        let mut observed = self.measure(frame, first_guess);
+        let enough = |o: &[Option<BandObservation>]| o.iter().flatten().count() >= MIN_BANDS.min(n);
+        let mut fit = if enough(&observed) {
+            self.fit_checked(start, &mut observed)
+        } else {
+            None
+        };
+        if observed.iter().flatten().count() == n && fit.is_some() {
+            return fit.map(|f| (f, observed));
+        }
+        // Second pass: predictions from this frame's fit (or, without one, the
+        // whole-frame blobs assigned to the predictions).
+        let predicted: Vec<Option<Point2<f64>>> = match &fit {
+            Some(f) => {
+                let pose = f.state.pose(self.model.geometry);
+                (0..n).map(|i| self.model.predict_band(&pose, i)).collect()
+            }
+            None => first_guess.to_vec(),
+        };
+        let mut again = self.measure(frame, &predicted);
+        let missing = again.iter().filter(|o| o.is_none()).count();
+        if missing > 0 {
+            self.claim_blobs(frame, &predicted, &mut again);
+        }
+        if enough(&again) {
+            let from = fit.as_ref().map_or(start, |f| &f.state).clone();
+            if let Some(better) = self.fit_checked(&from, &mut again) {
+                if fit.is_none()
+                    || again.iter().flatten().count() > observed.iter().flatten().count()
+                {
+                    fit = Some(better);
+                    observed = again;
+                }
+            }
+        }
+        fit.map(|f| (f, observed))
+    }
+
+    /// Gives bands still missing in `observed` the nearest unclaimed band-coloured
+    /// blob of the frame within four band widths of their predicted positions.
+    fn claim_blobs(
+        &self,
+        frame: &Frame,
+        predicted: &[Option<Point2<f64>>],
+        observed: &mut [Option<BandObservation>],
+    ) {
+        let centre = Point2::new(frame.width as f64 / 2.0, frame.height as f64 / 2.0);
+        let scale = self.scale_at(&centre);
+        let area = self.band_area_m2 * scale * scale;
+        let blobs = colour::find_candidates(frame, &self.table, (0.08 * area).max(4.0), 6.0 * area);
+        let reach = 4.0 * self.band_area_m2.sqrt() * scale;
+        let taken = |c: &Point2<f64>, obs: &[Option<BandObservation>]| {
+            obs.iter()
+                .flatten()
+                .any(|o| (o.centre - c).norm() < 0.5 * reach)
+        };
+        for i in 0..observed.len() {
+            if observed[i].is_some() {
+                continue;
+            }
+            let Some(p) = predicted[i] else { continue };
+            let best = blobs
+                .iter()
+                .filter(|b| b.class == self.classes[i] && !taken(&b.centre, observed))
+                .map(|b| (b, (b.centre - p).norm()))
+                .filter(|(_, d)| *d < reach)
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((b, _)) = best {
+                let radius = (0.5 * self.band_area_m2.sqrt() * scale).max(4.0);
+                if let Some(r) =
+                    colour::refine_centre(frame, &self.table, b.class, b.centre, radius, 3)
+                {
+                    observed[i] = Some(BandObservation {
+                        centre: r.centre,
+                        cov: None,
+                    });
+                }
+            }
+        }
+    }
+
     /// Tracks one frame.
     pub fn process(&mut self, frame: &Frame, index: u64, time_s: f64) -> FrameTrack {
         let n = self.model.band_s.len();
@@ -357,30 +499,43 @@ impl Tracker {
             joints: None,
             fit_rms_px: None,
         };
-        let start = match self.state.clone() {
-            Some(s) => s,
-            None => match self.start(frame) {
-                Some(s) => {
+        let tracked = self
+            .state
+            .clone()
+            .and_then(|start| self.follow(frame, &start));
+        let doubtful = tracked.as_ref().is_none_or(|(fit, observed)| {
+            fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
+        });
+        let tracked = if doubtful {
+            // Lost, never found, or in doubt: start over on this frame too, and keep
+            // whichever explains more bands better.
+            let fresh = self.start(frame).and_then(|s| {
+                let pose = s.pose(self.model.geometry);
+                let predicted: Vec<Option<Point2<f64>>> =
+                    (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
+                self.follow_from(frame, &s, &predicted)
+            });
+            match (tracked, fresh) {
+                (Some(a), Some(b)) => {
+                    if score(&b) < score(&a) {
+                        self.restarts += 1;
+                        Some(b)
+                    } else {
+                        Some(a)
+                    }
+                }
+                (None, Some(b)) => {
                     self.restarts += 1;
-                    let pose = s.pose(self.model.geometry);
-                    self.predicted = (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
-                    self.previous = self.predicted.clone();
-                    s
+                    Some(b)
                 }
-                None => {
-                    self.unseen.iter_mut().for_each(|u| *u += 1);
-                    return lost;
-                }
-            },
-        };
-        let mut observed = self.measure(frame, &self.predicted);
-        let fit = if observed.iter().flatten().count() >= MIN_BANDS.min(n) {
-            self.fit_checked(&start, &mut observed)
+                (a, None) => a,
+            }
         } else {
-            None
+            tracked
         };
-        let Some(fit) = fit else {
+        let Some((fit, observed)) = tracked else {
             self.state = None;
+            self.previous = vec![None; n];
             self.unseen.iter_mut().for_each(|u| *u += 1);
             lost.bands = vec![None; n];
             return lost;
@@ -406,15 +561,17 @@ impl Tracker {
                     // The measured centre, less the fit's offset of a band's visible
                     // centre from its axis, back onto the plane of its fitted height.
                     let bias = pred - cam.project(&axis).unwrap_or(pred);
-                    let at = cam
-                        .pixel_to_plane(&(obs - bias), axis.z)
-                        .unwrap_or(axis);
+                    let at = cam.pixel_to_plane(&(obs - bias), axis.z).unwrap_or(axis);
                     self.unseen[i] = 0;
                     (at, BandStatus::Detected, obs)
                 }
                 _ => {
                     self.unseen[i] += 1;
-                    (axis, BandStatus::Interpolated, fitted_px[i].unwrap_or_default())
+                    (
+                        axis,
+                        BandStatus::Interpolated,
+                        fitted_px[i].unwrap_or_default(),
+                    )
                 }
             };
             sum += floor.coords.xy();
@@ -575,7 +732,7 @@ pub fn stream_frames(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::render::{RobotLook, Renderer, SensorOptions};
+    use crate::synth::render::{Renderer, RobotLook, SensorOptions};
 
     /// The observation model against the renderer: band centres found in a clean
     /// render of a lifted, curved body land where `predict_band` puts them.
@@ -633,17 +790,27 @@ mod tests {
             let floor: Vec<(usize, Point3<f64>)> = observed
                 .iter()
                 .enumerate()
-                .filter_map(|(i, o)| Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?)))
+                .filter_map(|(i, o)| {
+                    Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?))
+                })
                 .collect();
             let scratch = model.fit_from_scratch(&observed, &floor).expect("fit");
             for shape in [false, true] {
-                let settings = FitSettings { shape, ..FitSettings::default() };
+                let settings = FitSettings {
+                    shape,
+                    ..FitSettings::default()
+                };
                 let fit = model.fit(&scratch.state, &observed, &settings);
                 let fitted = fit.state.pose(model.geometry);
                 let e: Vec<f64> = (0..13)
-                    .map(|i| (model.band_point(&fitted, i) - model.band_point(&pose, i)).norm() * 1e3)
+                    .map(|i| {
+                        (model.band_point(&fitted, i) - model.band_point(&pose, i)).norm() * 1e3
+                    })
                     .collect();
-                eprintln!("tilt {tilt} shape {shape}: 3D errors (mm) {e:.1?}, rms {:.2}", fit.rms_px);
+                eprintln!(
+                    "tilt {tilt} shape {shape}: 3D errors (mm) {e:.1?}, rms {:.2}",
+                    fit.rms_px
+                );
             }
             let worst = errors.iter().copied().fold(0.0, f64::max);
             assert!(worst < 0.8, "tilt {tilt}: worst {worst} px");
