@@ -62,6 +62,18 @@ struct MainArgs {
     /// Also write `overlay.mp4`.
     #[arg(long)]
     overlay: bool,
+    /// Frame rate to use instead of the container's (s⁻¹).
+    #[arg(long)]
+    fps: Option<f64>,
+    /// Start of the part to analyse (s).
+    #[arg(long)]
+    start: Option<f64>,
+    /// End of the part to analyse (s).
+    #[arg(long)]
+    end: Option<f64>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -299,10 +311,8 @@ fn run(cli: Cli) -> Result<(), Error> {
         Some(Command::Synth(args)) => run_synth(args),
         Some(Command::Table { .. }) => Err(Error::NotImplemented("srs-track table")),
         Some(Command::Batch { .. }) => Err(Error::NotImplemented("srs-track batch")),
-        None => match cli.main.video {
-            Some(_) => Err(Error::NotImplemented(
-                "srs-track VIDEO --calib FLOOR.toml (the main job)",
-            )),
+        None => match cli.main.video.clone() {
+            Some(video) => run_main(&video, cli.main),
             None => Err(Error::InvalidArgument {
                 flag: "VIDEO".into(),
                 message:
@@ -311,6 +321,194 @@ fn run(cli: Cli) -> Result<(), Error> {
             }),
         },
     }
+}
+
+fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
+    let calib = args
+        .calib
+        .as_deref()
+        .ok_or_else(|| Error::InvalidArgument {
+            flag: "--calib".into(),
+            message: "the main job needs the floor layout: --calib FLOOR.toml".into(),
+        })?;
+    let layout = FloorLayout::load(calib)?;
+    let (robot, _) = load_robot(args.robot.as_deref())?;
+    for (flag, value) in [
+        ("--fps", args.fps),
+        ("--start", args.start),
+        ("--end", args.end),
+    ] {
+        if let Some(v) = value {
+            let ok = v.is_finite()
+                && if flag == "--fps" {
+                    v > 0.0 && v <= 10_000.0
+                } else {
+                    v >= 0.0
+                };
+            if !ok {
+                return Err(Error::InvalidArgument {
+                    flag: flag.into(),
+                    message: format!(
+                        "must be a finite {}, got {v}",
+                        if flag == "--fps" {
+                            "frame rate in (0, 10000]"
+                        } else {
+                            "time ≥ 0 s"
+                        }
+                    ),
+                });
+            }
+        }
+    }
+    if let (Some(a), Some(b)) = (args.start, args.end) {
+        if b <= a {
+            return Err(Error::InvalidArgument {
+                flag: "--end".into(),
+                message: format!("must be after --start ({a} s), got {b} s"),
+            });
+        }
+    }
+    let stem = video
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("reports").join(stem));
+    let mut inputs: Vec<&Path> = vec![video, calib];
+    inputs.extend(args.robot.as_deref());
+    for input in inputs {
+        for name in report::track::TRACK_FILES {
+            refuse_overwriting(input, &out.join(name))?;
+        }
+    }
+    let (gait, gait_name) = match args.gait {
+        Some(GaitName::Sidewinding) => (
+            Some(Gait::Sidewinding(SidewindingParams::default())),
+            Some("sidewinding"),
+        ),
+        Some(GaitName::HelicalRolling) => (
+            Some(Gait::HelicalRolling(RollingParams::default())),
+            Some("helical-rolling"),
+        ),
+        None => (None, None),
+    };
+    // The output folder must be writable before minutes are spent on the video.
+    let created = !out.exists();
+    report::create_out_dir(&out)?;
+    let probe = out.join(format!(".srs-track-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(|e| report::write_error(&out, e))?;
+    let _ = std::fs::remove_file(&probe);
+    // Everything is written into a staging folder inside `out` and moved into place
+    // only when the whole report is there: a failure leaves the old report or none.
+    let staging = out.join(format!(".tmp-{}-report", std::process::id()));
+    report::create_out_dir(&staging)?;
+    let cleanup = |e: Error| {
+        let _ = std::fs::remove_dir_all(&staging);
+        if created {
+            let _ = std::fs::remove_dir(&out);
+        }
+        e
+    };
+    // The gait model runs beside the tracking.
+    let geometry = robot.geometry();
+    let prediction = gait.map(|g| {
+        std::thread::spawn(move || {
+            model::run(geometry, &ModelInput::Gait(g), &ModelOptions::default())
+        })
+    });
+    let options = srs_track::trial::TrialOptions {
+        track: srs_track::track::TrackOptions {
+            fps: args.fps,
+            start_s: args.start,
+            end_s: args.end,
+        },
+        freq_hz: args.freq,
+    };
+    let bar = progress_bar(args.quiet);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{msg:>8} [{bar:30}] {pos}/{len} frames, {per_sec}, {eta} left",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message("tracking");
+    let mut overlay: Option<report::track::Overlay> = None;
+    let overlay_path = staging.join("overlay.mp4");
+    let result = srs_track::trial::run(
+        video,
+        &layout,
+        &robot,
+        &options,
+        |frame, track, info, calibration| {
+            if bar.length() == Some(0) && info.container_frames > 0 {
+                bar.set_length(info.container_frames);
+            }
+            bar.inc(1);
+            if args.overlay {
+                if overlay.is_none() {
+                    overlay = Some(report::track::Overlay::create(
+                        &overlay_path,
+                        info.fps,
+                        calibration,
+                    )?);
+                }
+                if let Some(o) = overlay.as_mut() {
+                    o.add(frame, track)?;
+                }
+            }
+            Ok(())
+        },
+    );
+    bar.finish_and_clear();
+    let trial = match result {
+        Ok(t) => t,
+        Err(e) => {
+            if let Some(o) = overlay {
+                o.abandon();
+            }
+            return Err(cleanup(e));
+        }
+    };
+    let prediction = match prediction {
+        Some(handle) => match handle.join() {
+            Ok(Ok(p)) => Some(p),
+            Ok(Err(e)) => {
+                if let Some(o) = overlay {
+                    o.abandon();
+                }
+                return Err(cleanup(e));
+            }
+            Err(_) => {
+                if let Some(o) = overlay {
+                    o.abandon();
+                }
+                return Err(cleanup(Error::Model(
+                    "the gait model's thread failed".into(),
+                )));
+            }
+        },
+        None => None,
+    };
+    let context = report::track::ReportContext {
+        layout: &layout,
+        robot: &robot,
+        gait: gait_name,
+        prediction: prediction.as_ref(),
+    };
+    let summary = report::track::summary(&trial, &context, args.fps.is_some());
+    let written = report::track::write(&staging, &trial, &context, &summary)
+        .and_then(|()| overlay.map_or(Ok(()), |o| o.finish()))
+        .and_then(|()| report::commit_dir(&staging, &out));
+    written.map_err(cleanup)?;
+    for w in &summary.warnings {
+        eprintln!("warning: {w}");
+    }
+    print!("{}", report::track::stdout_table(&summary));
+    println!("wrote {}", out.display());
+    Ok(())
 }
 
 fn load_robot(path: Option<&Path>) -> Result<(RobotSpec, String), Error> {
@@ -460,6 +658,7 @@ fn run_synth(args: SynthArgs) -> Result<(), Error> {
             "robot.toml",
             "floor.toml",
             "truth.csv",
+            "truth_contacts.csv",
             "truth.json",
             "video.mp4",
             "video.mkv",

@@ -120,6 +120,20 @@ impl FrameSink {
             .map_err(|e| write_error(e.to_string()))
     }
 
+    /// Appends one OpenCV BGR image of the video's size.
+    pub fn write_mat(&mut self, mat: &Mat) -> Result<()> {
+        if (mat.cols() as u32, mat.rows() as u32) != self.size || mat.typ() != CV_8UC3 {
+            return Err(Error::Write {
+                path: self.path.clone(),
+                message: "image size or type differs from the video's".into(),
+            });
+        }
+        self.writer.write(mat).map_err(|e| Error::Write {
+            path: self.path.clone(),
+            message: e.to_string(),
+        })
+    }
+
     /// Flushes and closes the file.
     pub fn finish(mut self) -> Result<()> {
         self.writer.release().map_err(|e| Error::Write {

@@ -17,16 +17,16 @@ use crate::video::Frame;
 /// Width of `rectified.png` in pixels.
 const RECTIFIED_WIDTH: f64 = 1200.0;
 
-fn cv(path: &Path) -> impl Fn(opencv::Error) -> Error + '_ {
+pub(crate) fn cv(path: &Path) -> impl Fn(opencv::Error) -> Error + '_ {
     move |e| write_error(path, e)
 }
 
-fn pt(p: Point2<f64>) -> Point {
+pub(crate) fn pt(p: Point2<f64>) -> Point {
     Point::new(p.x.round() as i32, p.y.round() as i32)
 }
 
 /// Text with a dark outline, readable on any floor.
-fn outlined_text(
+pub(crate) fn outlined_text(
     img: &mut Mat,
     text: &str,
     at: Point,
@@ -51,7 +51,7 @@ fn outlined_text(
     Ok(())
 }
 
-fn encode_png(path: &Path, image: &Mat) -> Result<()> {
+pub(crate) fn encode_png(path: &Path, image: &Mat) -> Result<()> {
     let mut buf: Vector<u8> = Vector::new();
     opencv::imgcodecs::imencode_def(".png", image, &mut buf).map_err(cv(path))?;
     write_atomic(path, |w| w.write_all(buf.as_slice()))

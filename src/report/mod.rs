@@ -7,6 +7,7 @@
 pub mod calibration;
 pub mod model;
 pub mod plots;
+pub mod track;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -62,6 +63,18 @@ pub fn commit_temporary(tmp: &Path, path: &Path) -> Result<()> {
         let _ = std::fs::remove_file(tmp);
         write_error(path, e)
     })
+}
+
+/// Moves every file of the staging folder `staging` into `dir` (replacing files of
+/// the same name) and removes `staging`.
+pub fn commit_dir(staging: &Path, dir: &Path) -> Result<()> {
+    let entries = std::fs::read_dir(staging).map_err(|e| write_error(staging, e))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| write_error(staging, e))?;
+        let target = dir.join(entry.file_name());
+        std::fs::rename(entry.path(), &target).map_err(|e| write_error(&target, e))?;
+    }
+    std::fs::remove_dir(staging).map_err(|e| write_error(staging, e))
 }
 
 /// An output error for `path`.

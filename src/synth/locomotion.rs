@@ -9,7 +9,9 @@
 //!    mass above it (`MATH.md` §7). The first step takes the lowest-energy facet
 //!    (rule C); every later step the stable facet whose "up" is nearest the previous
 //!    step's, so the pose changes continuously and the body tips over only when its
-//!    facet stops being stable. The lowest skin points touch z = 0; none is below.
+//!    facet stops being stable; it turns towards the new facet at most at
+//!    [`MAX_TIP_RATE`] (it falls, it does not jump), pivoting on its lowest point
+//!    meanwhile. The lowest skin points touch z = 0; none is below.
 //! 3. **No slip.** The skin points in contact at the previous step (within
 //!    [`ANCHOR_TOLERANCE_M`] of the floor, weighted towards the lowest) are material
 //!    points `(s, σ)`. The planar rigid motion (rotation about Z and translation) of
@@ -35,6 +37,9 @@ use crate::model::{self as gait_model, ModelInput, ModelOptions};
 pub const ANCHOR_TOLERANCE_M: f64 = 0.001;
 /// Arc-length spacing of the body samples used for resting and anchoring (m).
 pub const SIM_SPACING_M: f64 = 0.002;
+/// Fastest a body tips from one resting facet towards another (rad/s): a fall, not a
+/// jump between frames.
+pub const MAX_TIP_RATE: f64 = 3.0;
 
 /// Settings of the locomotion.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -174,7 +179,24 @@ pub fn simulate(
                 .max_by(|a, b| a.inward.dot(&up).total_cmp(&b.inward.dot(&up))),
         }
         .ok_or_else(|| Error::Model(format!("no stable resting pose at t = {time:.3} s")))?;
-        let up = chosen.inward;
+        // A body does not jump from one resting facet to another: it tips over at
+        // most at MAX_TIP_RATE, pivoting on its lowest point meanwhile.
+        let up = match prev_up {
+            None => chosen.inward,
+            Some(previous) => {
+                let angle = previous.dot(&chosen.inward).clamp(-1.0, 1.0).acos();
+                let max = MAX_TIP_RATE * dt;
+                if angle <= max {
+                    chosen.inward
+                } else {
+                    let axis = previous.cross(&chosen.inward);
+                    match nalgebra::Unit::try_new(axis, 1e-12) {
+                        Some(axis) => Rotation3::from_axis_angle(&axis, max) * previous,
+                        None => chosen.inward,
+                    }
+                }
+            }
+        };
         // Rest: up → +Z, lowest skin point at z = 0.
         let tilt = Rotation3::rotation_between(&up, &Vector3::z()).unwrap_or_else(|| {
             Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)

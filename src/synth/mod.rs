@@ -1,7 +1,8 @@
 //! Synthetic trials with exact ground truth: `srs-track synth`.
 //!
 //! A simulated trial filmed the way a lab camera would film it, and everything that
-//! happened written down: the robot's bands and contacts per frame (`truth.csv`), the
+//! happened written down: the robot's bands and contacts per frame (`truth.csv`, and
+//! the contact count of every frame in `truth_contacts.csv`), the
 //! true velocity and the camera (`truth.json`), and the `floor.toml` / `robot.toml`
 //! the tool needs to analyse the clip.
 //!
@@ -510,6 +511,13 @@ pub fn run(
                     u8::from(*c)
                 )?;
             }
+        }
+        Ok(())
+    })?;
+    write_atomic(&out.join("truth_contacts.csv"), |w| {
+        writeln!(w, "frame,time_s,contacts")?;
+        for (k, (body, truth)) in bodies.iter().zip(&truths).enumerate() {
+            writeln!(w, "{k},{:.6},{}", body.time_s, truth.contacts)?;
         }
         Ok(())
     })?;

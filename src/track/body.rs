@@ -630,6 +630,73 @@ impl BodyModel {
         })
     }
 
+    /// A body lying on the floor along band points seen on the floor: each section
+    /// bent in the floor's plane by the turn of the band polyline across it (headings
+    /// of the polyline's segments, interpolated in arc length), its base at s = 0.
+    pub fn planar_start(&self, points: &[(usize, Point3<f64>)]) -> Option<BodyState> {
+        if points.len() < 3 {
+            return self.straight_start(points);
+        }
+        // Heading of each segment, at its mid arc length, unwrapped.
+        let mut headings: Vec<(f64, f64)> = Vec::new();
+        for pair in points.windows(2) {
+            let ((i, p), (j, q)) = (pair[0], pair[1]);
+            let d = q - p;
+            if d.xy().norm() < 1e-6 || j <= i {
+                return self.straight_start(points);
+            }
+            let mut psi = d.y.atan2(d.x);
+            if let Some(&(_, last)) = headings.last() {
+                while psi - last > std::f64::consts::PI {
+                    psi -= std::f64::consts::TAU;
+                }
+                while psi - last < -std::f64::consts::PI {
+                    psi += std::f64::consts::TAU;
+                }
+            }
+            headings.push(((self.band_s[i] + self.band_s[j]) / 2.0, psi));
+        }
+        let heading_at = |s: f64| -> f64 {
+            let k = headings
+                .windows(2)
+                .position(|w| s <= w[1].0)
+                .unwrap_or(headings.len().saturating_sub(2));
+            let (a, b) = (headings[k], headings[(k + 1).min(headings.len() - 1)]);
+            if (b.0 - a.0).abs() < 1e-9 {
+                return a.1;
+            }
+            a.1 + (b.1 - a.1) * (s - a.0) / (b.0 - a.0)
+        };
+        let g = self.geometry;
+        let pitch = g.section_length + g.section_gap;
+        let joints = (0..g.sections)
+            .map(|k| {
+                let turn =
+                    heading_at(k as f64 * pitch + g.section_length) - heading_at(k as f64 * pitch);
+                // Columns (up, heading × up, heading): a left turn bends towards −y.
+                SectionJoints::from_curvature(0.0, -turn, g.actuator_radius)
+            })
+            .collect();
+        let psi0 = heading_at(0.0);
+        let heading = Vector3::new(psi0.cos(), psi0.sin(), 0.0);
+        let up = Vector3::z();
+        let rotation = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
+            up,
+            heading.cross(&up),
+            heading,
+        ]));
+        let mut state = BodyState {
+            joints,
+            rotation,
+            position: Vector3::zeros(),
+        };
+        // Place it so that its first seen band lands on that band's floor point.
+        let (i0, p0) = points[0];
+        let at = self.band_point(&state.pose(g), i0);
+        state.position = Vector3::new(p0.x - at.x, p0.y - at.y, g.radius);
+        Some(state)
+    }
+
     /// Fits a body to bands seen in one frame with nothing to start from: a straight
     /// body along the first bands, then the bands added a few at a time along the body
     /// (a chain bends into place one section after another).
@@ -638,7 +705,7 @@ impl BodyModel {
         observed: &[Option<BandObservation>],
         floor_points: &[(usize, Point3<f64>)],
     ) -> Option<BodyFit> {
-        let mut state = self.straight_start(floor_points)?;
+        let mut state = self.planar_start(floor_points)?;
         let n = observed.len();
         let mut upto = 4;
         loop {
