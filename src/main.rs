@@ -257,6 +257,11 @@ struct ModelArgs {
 }
 
 fn main() -> ExitCode {
+    // FFmpeg's own log lines would break the one-line error contract: OpenCV reads
+    // this before it first opens a video (AV_LOG_QUIET). Set before any thread starts.
+    if std::env::var_os("OPENCV_FFMPEG_LOGLEVEL").is_none() {
+        std::env::set_var("OPENCV_FFMPEG_LOGLEVEL", "-8");
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => {

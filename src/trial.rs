@@ -276,6 +276,13 @@ pub fn run(
 fn band_gaps(frames: &[FrameTrack]) -> usize {
     let n = frames.first().map_or(0, |f| f.bands.len());
     (0..n)
-        .map(|i| crate::model::predict::count_runs(frames.iter().map(|f| f.bands[i].is_none())))
+        .map(|i| {
+            crate::model::predict::count_runs(
+                frames
+                    .iter()
+                    .filter(|f| f.centroid.is_some())
+                    .map(|f| f.bands[i].is_none()),
+            )
+        })
         .sum()
 }

@@ -1,0 +1,245 @@
+//! The main job from the command line: its report on a sample, and bad input.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command as StdCommand;
+
+use common::{assert_one_error_line, failure, repo_path, srs_track, TestResult};
+
+const SAMPLE: &str = "samples/helical-rolling";
+
+fn sample(name: &str) -> String {
+    repo_path(&format!("{SAMPLE}/{name}")).display().to_string()
+}
+
+/// Only the named files, no leftovers (temporary files, staging folders).
+fn listing(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    names.sort();
+    names
+}
+
+#[test]
+fn the_main_job_writes_the_whole_report() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("report");
+    let output = srs_track()
+        .args([&sample("video.mp4"), "--calib", &sample("floor.toml")])
+        .args([
+            "--robot",
+            &sample("robot.toml"),
+            "--freq",
+            "0.5",
+            "--overlay",
+            "--quiet",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()?;
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(stdout.contains("Vx (cm/s)"), "{stdout}");
+    let mut expected: Vec<String> = srs_track::report::track::TRACK_FILES
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    expected.sort();
+    assert_eq!(listing(&out), expected);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    assert_eq!(summary["video"]["frames"], 180);
+    assert_eq!(summary["gait"]["frequency_source"], "given");
+    assert_eq!(summary["partial"], false);
+    assert!(summary["velocity"]["cycles"].as_u64() == Some(2));
+    assert!(summary["tracking"]["mapping"]
+        .as_str()
+        .is_some_and(|m| m.contains("not through the z = 0 homography")));
+    let tracks = std::fs::read_to_string(out.join("tracks.csv"))?;
+    assert!(tracks.starts_with("frame,time_s,marker,u_px,v_px,x,y,status\n"));
+    let body = std::fs::read_to_string(out.join("body.csv"))?;
+    assert!(body.starts_with("frame,time_s,x,y,vx,vy\n"));
+    let contacts = std::fs::read_to_string(out.join("contacts.csv"))?;
+    assert!(contacts.starts_with("frame,time_s,observed,markers\n"));
+    // The overlay decodes and has every frame.
+    let overlay = srs_track::video::FrameSource::open(&out.join("overlay.mp4"))?;
+    assert!(overlay.frame_count() >= 179, "{}", overlay.frame_count());
+    Ok(())
+}
+
+/// Exit code and one error line, and no report folder left behind.
+fn refused(args: &[&str], out: &Path) -> (i32, String) {
+    let (code, stderr) = failure(srs_track().args(args).arg("--out").arg(out).arg("--quiet"));
+    assert_one_error_line(&stderr);
+    assert!(
+        !out.exists(),
+        "{} left behind: {:?}",
+        out.display(),
+        listing(out)
+    );
+    (code, stderr)
+}
+
+#[test]
+fn a_missing_or_unreadable_video_is_refused() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("report");
+    let calib = sample("floor.toml");
+    let (code, stderr) = refused(&["no-such-video.mp4", "--calib", &calib], &out);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("no-such-video.mp4"), "{stderr}");
+    let text = dir.path().join("notes.mp4");
+    std::fs::write(&text, "this is not a video\n")?;
+    let (code, stderr) = refused(&[&text.display().to_string(), "--calib", &calib], &out);
+    assert_eq!(code, 2, "{stderr}");
+    let empty = dir.path().join("empty.mp4");
+    std::fs::write(&empty, b"")?;
+    let (code, _) = refused(&[&empty.display().to_string(), "--calib", &calib], &out);
+    assert_eq!(code, 2);
+    Ok(())
+}
+
+#[test]
+fn bad_flags_are_refused() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("report");
+    let (video, calib) = (sample("video.mp4"), sample("floor.toml"));
+    for extra in [
+        vec!["--freq", "0"],
+        vec!["--freq", "nan"],
+        vec!["--fps", "-30"],
+        vec!["--start", "3", "--end", "2"],
+    ] {
+        let mut args = vec![video.as_str(), "--calib", calib.as_str()];
+        args.extend(extra.iter().copied());
+        let (code, stderr) = refused(&args, &out);
+        assert_eq!(code, 2, "{extra:?}: {stderr}");
+    }
+    let (code, stderr) = refused(&[&video], &out);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("--calib"), "{stderr}");
+    Ok(())
+}
+
+#[test]
+fn no_blocks_or_no_bands_fail_the_analysis() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("report");
+    let video = sample("video.mp4");
+    // Blocks of a colour the floor does not have.
+    let floor = std::fs::read_to_string(sample("floor.toml"))?.replace("#1e4bd2", "#20c020");
+    let green = dir.path().join("green-floor.toml");
+    std::fs::write(&green, floor)?;
+    let (code, stderr) = refused(&[&video, "--calib", &green.display().to_string()], &out);
+    assert_eq!(code, 1, "{stderr}");
+    // Bands of colours the robot does not wear.
+    let robot = std::fs::read_to_string(sample("robot.toml"))?
+        .replace("#f2c200", "#20c020")
+        .replace("#d81e1e", "#c020c0");
+    let other = dir.path().join("other-robot.toml");
+    std::fs::write(&other, robot)?;
+    let (code, stderr) = refused(
+        &[
+            &video,
+            "--calib",
+            &sample("floor.toml"),
+            "--robot",
+            &other.display().to_string(),
+        ],
+        &out,
+    );
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("band"), "{stderr}");
+    Ok(())
+}
+
+#[test]
+fn an_unwritable_output_folder_is_refused_before_the_work() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let blocker = dir.path().join("a-file");
+    std::fs::write(&blocker, "x")?;
+    let out = blocker.join("report");
+    let (code, stderr) = failure(
+        srs_track()
+            .args([
+                &sample("video.mp4"),
+                "--calib",
+                &sample("floor.toml"),
+                "--quiet",
+            ])
+            .arg("--out")
+            .arg(&out),
+    );
+    assert_one_error_line(&stderr);
+    assert_eq!(code, 2, "{stderr}");
+    assert_eq!(std::fs::read_to_string(&blocker)?, "x");
+    Ok(())
+}
+
+#[test]
+fn the_inputs_are_never_overwritten() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    // The video itself named like the overlay, in the output folder.
+    let video = dir.path().join("overlay.mp4");
+    std::fs::copy(sample("video.mp4"), &video)?;
+    let before = std::fs::read(&video)?;
+    let (code, stderr) = failure(
+        srs_track()
+            .arg(&video)
+            .args(["--calib", &sample("floor.toml"), "--overlay", "--quiet"])
+            .arg("--out")
+            .arg(dir.path()),
+    );
+    assert_one_error_line(&stderr);
+    assert_eq!(code, 2, "{stderr}");
+    assert_eq!(std::fs::read(&video)?, before);
+    Ok(())
+}
+
+#[test]
+fn a_truncated_video_gives_a_partial_report() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    // A Matroska copy (readable when cut short), cut in the middle.
+    let mkv = dir.path().join("trial.mkv");
+    let status = StdCommand::new("ffmpeg")
+        .args([
+            "-v",
+            "error",
+            "-y",
+            "-i",
+            &sample("video.mp4"),
+            "-c",
+            "copy",
+        ])
+        .arg(&mkv)
+        .status()?;
+    assert!(status.success(), "ffmpeg remuxes the sample");
+    let bytes = std::fs::read(&mkv)?;
+    std::fs::write(&mkv, &bytes[..bytes.len() * 55 / 100])?;
+    let out = dir.path().join("report");
+    let output = srs_track()
+        .arg(&mkv)
+        .args(["--calib", &sample("floor.toml"), "--freq", "0.5", "--quiet"])
+        .arg("--out")
+        .arg(&out)
+        .output()?;
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(stderr.contains("warning:"), "{stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    assert_eq!(summary["partial"], true, "{summary}");
+    let frames = summary["video"]["frames"].as_u64().unwrap_or(0);
+    assert!((60..175).contains(&frames), "{frames} frames");
+    Ok(())
+}
