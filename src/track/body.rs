@@ -25,6 +25,8 @@ use nalgebra::{DMatrix, DVector, IsometryMatrix3, Matrix3, Point2, Point3, Rotat
 use crate::camera::Camera;
 use crate::model::kinematics::{RobotGeometry, RobotPose, SectionJoints};
 
+/// Debug counter.
+pub static EVALS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 /// Standard deviation of a band centre in the image (px).
 pub const PIXEL_SIGMA: f64 = 0.5;
 /// Tolerance of skin below the floor (m).
@@ -32,9 +34,11 @@ pub const FLOOR_SIGMA_M: f64 = 0.0005;
 /// Tolerance of the lowest skin point's height (m).
 pub const REST_SIGMA_M: f64 = 0.001;
 /// Spacing of the floor-constraint samples along the body (m).
-const FLOOR_SAMPLE_M: f64 = 0.02;
+const FLOOR_SAMPLE_M: f64 = 0.04;
 /// Prior scales: joints (m), position (m), rotation (rad).
 const PRIOR_SCALES: [f64; 3] = [0.05, 1.0, 2.0];
+/// Random bends tried on a fresh start.
+pub const RANDOM_STARTS: usize = 8;
 /// Spread of the random bends tried on a fresh start (rad).
 pub const RANDOM_BEND_RAD: f64 = 0.5;
 /// Samples along a band for its appearance.
@@ -177,6 +181,9 @@ pub struct FitSettings {
     pub prior_scale: f64,
     /// Whether the bands' image shapes (covariances) are fitted too.
     pub shape: bool,
+    /// Whether the Jacobian is updated by Broyden's rule between full evaluations
+    /// (fast, for a warm start from the previous frame).
+    pub broyden: bool,
     /// If set, band heights are pulled towards the skin radius with this standard
     /// deviation (m): a snake lies mostly on the floor, which picks the right one of
     /// the mirror-image shapes a single view allows when starting from nothing.
@@ -186,10 +193,11 @@ pub struct FitSettings {
 impl Default for FitSettings {
     fn default() -> Self {
         FitSettings {
-            iterations: 30,
+            iterations: 12,
             floor: true,
             prior_scale: 1.0,
             shape: true,
+            broyden: true,
             height_prior_m: None,
         }
     }
@@ -200,10 +208,11 @@ impl FitSettings {
     /// it), a weak prior, more iterations.
     pub fn from_scratch() -> Self {
         FitSettings {
-            iterations: 100,
+            iterations: 50,
             floor: false,
             prior_scale: 20.0,
             shape: false,
+            broyden: true,
             height_prior_m: Some(0.03),
         }
     }
@@ -222,33 +231,42 @@ pub struct BodyFit {
     pub iterations: usize,
 }
 
-/// Levenberg–Marquardt on `eval` from x = 0 with a forward-difference Jacobian (the
-/// last three parameters, a rotation vector, get a larger step); the solution and the
-/// iterations used.
+/// Levenberg–Marquardt on `eval` from x = 0; the solution and the iterations used.
+///
+/// The Jacobian is computed by forward differences (the last three parameters, a
+/// rotation vector, get a larger step) once, then kept up to date by Broyden's
+/// rank-one update after every accepted step (one evaluation per iteration instead of
+/// one per parameter); it is recomputed in full only when a step fails.
 fn minimise(
     m: usize,
     eval: impl Fn(&DVector<f64>) -> DVector<f64>,
     max_iterations: usize,
+    broyden: bool,
 ) -> (DVector<f64>, usize) {
-    let mut x = DVector::zeros(m);
-    let mut r = eval(&x);
-    let mut cost = r.norm_squared();
-    let mut lambda = 1e-3;
-    let mut iterations = 0;
-    while iterations < max_iterations {
-        iterations += 1;
+    let numeric = |x: &DVector<f64>, r: &DVector<f64>| {
         let mut jac = DMatrix::zeros(r.len(), m);
         for k in 0..m {
             let h = if k + 3 < m { 1e-7 } else { 1e-6 };
             let mut xk = x.clone();
             xk[k] += h;
             let rk = eval(&xk);
-            jac.set_column(k, &((rk - &r) / h));
+            jac.set_column(k, &((rk - r) / h));
         }
+        jac
+    };
+    let mut x = DVector::zeros(m);
+    let mut r = eval(&x);
+    let mut cost = r.norm_squared();
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let mut jac = numeric(&x, &r);
+    let mut fresh = true;
+    while iterations < max_iterations {
+        iterations += 1;
         let a = jac.transpose() * &jac;
         let g = jac.transpose() * &r;
         let mut step = None;
-        for _ in 0..8 {
+        for _ in 0..6 {
             let mut damped = a.clone();
             for k in 0..m {
                 damped[(k, k)] += lambda * a[(k, k)].max(1e-9);
@@ -262,9 +280,8 @@ fn minimise(
             let r_new = eval(&x_new);
             let c_new = r_new.norm_squared();
             if c_new.is_finite() && c_new < cost {
-                step = Some((cost - c_new, delta.norm()));
+                step = Some((cost - c_new, delta, r_new, r.clone()));
                 x = x_new;
-                r = r_new;
                 cost = c_new;
                 lambda = (lambda / 3.0).max(1e-9);
                 break;
@@ -272,8 +289,30 @@ fn minimise(
             lambda *= 4.0;
         }
         match step {
-            Some((gain, size)) if gain >= 1e-9 * cost && cost >= 1e-12 && size >= 1e-10 => {}
-            _ => break,
+            Some((gain, delta, r_new, previous)) => {
+                let dd = delta.norm_squared();
+                r = r_new;
+                if broyden {
+                    // Broyden: J += (Δr − J·Δx)·Δxᵀ / |Δx|².
+                    if dd > 0.0 {
+                        let miss = &r - &previous - &jac * &delta;
+                        jac += miss * delta.transpose() / dd;
+                    }
+                    fresh = false;
+                } else {
+                    jac = numeric(&x, &r);
+                }
+                if gain < 1e-6 * cost || cost < 1e-12 || dd.sqrt() < 1e-10 {
+                    break;
+                }
+            }
+            None if !fresh => {
+                // The updated Jacobian led nowhere: start again from the real one.
+                jac = numeric(&x, &r);
+                fresh = true;
+                lambda = (lambda * 1e-3).max(1e-6);
+            }
+            None => break,
         }
     }
     (x, iterations)
@@ -394,16 +433,19 @@ impl BodyModel {
             acc + (p.2 + dm * dm.transpose()) * p.0
         }) / total;
         let centre = self.camera.project(&Point3::from(mean))?;
-        // The projection's Jacobian by central differences (1 mm).
-        let h = 1e-3;
-        let mut jac = nalgebra::Matrix2x3::zeros();
-        for k in 0..3 {
-            let mut step = Vector3::zeros();
-            step[k] = h;
-            let plus = self.camera.project(&Point3::from(mean + step))?;
-            let minus = self.camera.project(&Point3::from(mean - step))?;
-            jac.set_column(k, &((plus - minus) / (2.0 * h)));
-        }
+        // The pinhole's Jacobian at the mean (lens distortion left out: it changes a
+        // band's few-pixel spread by well under a percent).
+        let p = self.camera.to_camera(&Point3::from(mean));
+        let (fx, fy) = (self.camera.k[(0, 0)], self.camera.k[(1, 1)]);
+        let jp = nalgebra::Matrix2x3::new(
+            fx / p.z,
+            0.0,
+            -fx * p.x / (p.z * p.z),
+            0.0,
+            fy / p.z,
+            -fy * p.y / (p.z * p.z),
+        );
+        let jac = jp * self.camera.rotation.matrix();
         let img = jac * cov * jac.transpose();
         Some(Appearance {
             centre,
@@ -482,6 +524,7 @@ impl BodyModel {
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
     ) -> DVector<f64> {
+        EVALS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let pose = state.pose(self.geometry);
         let mut r = Vec::with_capacity(2 * observed.len() + self.floor_s.len() + 1 + step.len());
         for (i, obs) in observed.iter().enumerate() {
@@ -542,7 +585,7 @@ impl BodyModel {
         settings: &FitSettings,
     ) -> BodyFit {
         let eval = |x: &DVector<f64>| self.residuals(&start.stepped(x), x, observed, settings);
-        let (x, iterations) = minimise(start.params(), eval, settings.iterations);
+        let (x, iterations) = minimise(start.params(), eval, settings.iterations, settings.broyden);
         let state = start.stepped(&x);
         let pose = state.pose(self.geometry);
         let residuals_px: Vec<Option<f64>> = observed
@@ -601,7 +644,7 @@ impl BodyModel {
                     .collect();
                 DVector::from_vec(r)
             };
-            state = from.stepped(&minimise(from.params(), eval, 200).0);
+            state = from.stepped(&minimise(from.params(), eval, 200, false).0);
             if upto == targets.len() {
                 return state;
             }
@@ -725,7 +768,14 @@ impl BodyModel {
         // Final polish with everything, restarting the prior from the last fit.
         let fit = self.fit(&state, observed, &FitSettings::default());
         let fit = self.best_mirror(fit, observed);
-        Some(self.best_of_random(fit, observed, 40, 1))
+        let fit = self.best_of_random(fit, observed, RANDOM_STARTS, 1);
+        // A last polish with the full Jacobian every iteration.
+        let precise = FitSettings {
+            broyden: false,
+            iterations: 30,
+            ..FitSettings::default()
+        };
+        Some(self.fit(&fit.state, observed, &precise))
     }
 
     /// The best of `fit` and fits from `starts` random bends around it (each section's

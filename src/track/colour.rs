@@ -145,11 +145,29 @@ pub fn find_candidates(
     min_area_px: f64,
     max_area_px: f64,
 ) -> Vec<Candidate> {
+    find_candidates_in(frame, table, min_area_px, max_area_px, None)
+}
+
+/// [`find_candidates`] within `roi = (u0, v0, u1, v1)` (full-resolution pixels).
+pub fn find_candidates_in(
+    frame: &Frame,
+    table: &ColourTable,
+    min_area_px: f64,
+    max_area_px: f64,
+    roi: Option<(f64, f64, f64, f64)>,
+) -> Vec<Candidate> {
     let (w, h) = (frame.width as usize / 2, frame.height as usize / 2);
     let fw = frame.width as usize;
+    let (x0, y0, x1, y1) = match roi {
+        Some((u0, v0, u1, v1)) => {
+            let clamp = |v: f64, n: usize| ((v / 2.0).floor().max(0.0) as usize).min(n);
+            (clamp(u0, w), clamp(v0, h), clamp(u1 + 2.0, w), clamp(v1 + 2.0, h))
+        }
+        None => (0, 0, w, h),
+    };
     let mut class = vec![NONE; w * h];
-    for y in 0..h {
-        for x in 0..w {
+    for y in y0..y1 {
+        for x in x0..x1 {
             let mut sum = [0u32; 3];
             for (dy, dx) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
                 let p = ((2 * y + dy) * fw + 2 * x + dx) * 3;
@@ -164,7 +182,7 @@ pub fn find_candidates(
     let mut label = vec![u32::MAX; w * h];
     let mut found = Vec::new();
     let mut stack = Vec::new();
-    for start in 0..w * h {
+    for start in (y0..y1).flat_map(|y| (x0..x1).map(move |x| y * w + x)) {
         if class[start] == NONE || label[start] != u32::MAX {
             continue;
         }
