@@ -1,5 +1,5 @@
 # srs-track: the two commands of the README's quick start, and a few more.
-#   make demo   install what is missing, build, run the gait model and calibrate the bundled sample
+#   make demo   install what is missing, build, run the main job on the bundled samples
 #   make test   install what is missing, build, run the whole test suite, fmt, clippy
 #   make samples  regenerate samples/ with srs-track synth (deterministic: fixed seeds)
 
@@ -12,9 +12,8 @@ deps:
 
 demo: deps
 	$(CARGO) build --release --locked
-	./target/release/srs-track model --gait sidewinding --out reports/model-sidewinding
-	./target/release/srs-track model --gait helical-rolling --out reports/model-helical-rolling
-	./target/release/srs-track calibrate samples/sidewinding/video.mp4 --calib samples/sidewinding/floor.toml --out reports/calibrate-sidewinding
+	./target/release/srs-track samples/helical-rolling/video.mp4 --calib samples/helical-rolling/floor.toml --robot samples/helical-rolling/robot.toml --gait helical-rolling --freq 0.5 --overlay --out reports/helical-rolling
+	./target/release/srs-track samples/sidewinding/video.mp4 --calib samples/sidewinding/floor.toml --robot samples/sidewinding/robot.toml --gait sidewinding --freq 1 --overlay --out reports/sidewinding
 
 test: deps
 	$(CARGO) build --all-targets --locked

@@ -267,6 +267,9 @@ impl SynthOptions {
     }
 }
 
+/// Below this camera tilt (degrees), `floor.toml` gets `[camera] focal_px`.
+pub const FRONTAL_TILT_DEG: f64 = 10.0;
+
 /// The default slip of a gait: what brings the simulated speed near the paper's
 /// Table I at its frequency. Without slip the model's sidewinding runs at about
 /// 0.9 m/s at 1 Hz (every contact held), four to five times the prototype's 19.5 cm/s;
@@ -431,6 +434,16 @@ pub fn run(
             focal_px: Some(camera.k[(0, 0)]),
             principal_point: Some([camera.k[(0, 2)], camera.k[(1, 2)]]),
             distortion: Some(camera.distortion.to_vec()),
+        });
+    } else if options.tilt_deg < FRONTAL_TILT_DEG {
+        // Seen nearly straight down, the blocks cannot tell the focal length (the
+        // homography is almost a similarity), and without it nothing above the floor
+        // can be placed: a lab filming like this gives its camera's focal length.
+        layout.camera = Some(CameraSpec {
+            frame: None,
+            focal_px: Some(camera.k[(0, 0)]),
+            principal_point: None,
+            distortion: None,
         });
     }
     let look = RobotLook {
