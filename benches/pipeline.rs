@@ -22,10 +22,15 @@ use srs_track::video::FrameSource;
 
 type Result<T> = std::result::Result<T, Box<dyn std::error::Error>>;
 
-fn sample(name: &str) -> PathBuf {
+fn sample_in(trial: &str, name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("samples/sidewinding")
+        .join("samples")
+        .join(trial)
         .join(name)
+}
+
+fn sample(name: &str) -> PathBuf {
+    sample_in("sidewinding", name)
 }
 
 fn decode_only(video: &Path) -> Result<(u64, f64)> {
@@ -41,10 +46,20 @@ fn decode_only(video: &Path) -> Result<(u64, f64)> {
 
 fn whole_job(video: &Path, out: &Path) -> Result<(u64, f64)> {
     let start = Instant::now();
-    let layout = FloorLayout::load(&sample("floor.toml"))?;
-    let robot = RobotSpec::load(&sample("robot.toml"))?;
+    let dir = video.parent().ok_or("no folder")?;
+    let trial_dir = if dir.join("floor.toml").exists() {
+        dir.to_path_buf()
+    } else {
+        sample_in("sidewinding", "")
+    };
+    let layout = FloorLayout::load(&trial_dir.join("floor.toml"))?;
+    let robot = RobotSpec::load(&trial_dir.join("robot.toml"))?;
     let options = TrialOptions {
-        freq_hz: Some(1.0),
+        freq_hz: Some(if trial_dir.ends_with("helical-rolling") {
+            0.5
+        } else {
+            1.0
+        }),
         ..TrialOptions::default()
     };
     let t = trial::run(video, &layout, &robot, &options, |_, _, _, _| Ok(()))?;
@@ -95,23 +110,27 @@ fn main() -> Result<()> {
     }
     let video = sample("video.mp4");
     let dir = tempfile::tempdir()?;
-    // Warm the file cache and the code once, then measure each twice, interleaved.
-    decode_only(&video)?;
-    let mut decode = f64::INFINITY;
-    let mut job = f64::INFINITY;
-    let mut frames = 0;
-    for _ in 0..2 {
-        let (n, t) = decode_only(&video)?;
-        decode = decode.min(t);
-        frames = n;
-        let (_, t) = whole_job(&video, &dir.path().join("report"))?;
-        job = job.min(t);
+    for trial in ["helical-rolling", "sidewinding"] {
+        let video = sample_in(trial, "video.mp4");
+        // Warm the file cache and the code once, then measure each three times,
+        // interleaved, keeping the fastest of each.
+        decode_only(&video)?;
+        let mut decode = f64::INFINITY;
+        let mut job = f64::INFINITY;
+        let mut frames = 0;
+        for _ in 0..3 {
+            let (n, t) = decode_only(&video)?;
+            decode = decode.min(t);
+            frames = n;
+            let (_, t) = whole_job(&video, &dir.path().join("report"))?;
+            job = job.min(t);
+        }
+        let (decode_fps, job_fps) = (frames as f64 / decode, frames as f64 / job);
+        println!(
+            "pipeline {trial}: {frames} frames 1280x720 H.264: decode only {decode_fps:.1} fps, whole job {job_fps:.1} fps, ratio {:.2}",
+            job_fps / decode_fps
+        );
     }
-    let (decode_fps, job_fps) = (frames as f64 / decode, frames as f64 / job);
-    println!(
-        "pipeline: {frames} frames 1280x720 H.264: decode only {decode_fps:.1} fps, whole job {job_fps:.1} fps, ratio {:.2}",
-        job_fps / decode_fps
-    );
 
     let list = dir.path().join("list.txt");
     let line = format!("file '{}'\n", video.display());

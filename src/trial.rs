@@ -124,13 +124,28 @@ pub fn run(
         }
     }
     let calibration_frame = layout.camera.as_ref().and_then(|c| c.frame).unwrap_or(0);
-    let frame = video::read_frame(video_path, calibration_frame)?;
-    let calibration = calibration::calibrate(&frame, layout)?;
-    drop(frame);
     let metres = layout.units.metres();
-    let mut tracker = Tracker::new(robot, &calibration, metres)?;
+    // Calibrate on the stream's own first frame when that is the calibration frame
+    // (no second decoder); otherwise read the calibration frame first.
+    let mut calibrated: Option<(FloorCalibration, Tracker)> = None;
+    let setup = |frame: &Frame| -> Result<(FloorCalibration, Tracker)> {
+        let calibration = calibration::calibrate(frame, layout)?;
+        let tracker = Tracker::new(robot, &calibration, metres)?;
+        Ok((calibration, tracker))
+    };
+    let streamed = calibration_frame == 0 && options.track.start_s.is_none_or(|s| s <= 0.0);
+    if !streamed {
+        let frame = video::read_frame(video_path, calibration_frame)?;
+        calibrated = Some(setup(&frame)?);
+    }
     let mut frames = Vec::new();
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
+        if calibrated.is_none() {
+            calibrated = Some(setup(frame)?);
+        }
+        let Some((calibration, tracker)) = calibrated.as_mut() else {
+            return Ok(());
+        };
         if frame.width != calibration.image_size[0] || frame.height != calibration.image_size[1] {
             return Err(Error::Video {
                 path: video_path.to_path_buf(),
@@ -141,10 +156,16 @@ pub fn run(
             });
         }
         let tracked = tracker.process(frame, index, t);
-        on_frame(frame, &tracked, info, &calibration)?;
+        on_frame(frame, &tracked, info, calibration)?;
         frames.push(tracked);
         Ok(())
     })?;
+    let Some((calibration, tracker)) = calibrated else {
+        return Err(Error::Video {
+            path: video_path.to_path_buf(),
+            message: "no frame decodes; is it a video file FFmpeg reads?".into(),
+        });
+    };
     let mut warnings = calibration.warnings.clone();
     let mut partial = false;
     if let Some(e) = &info.decode_error {

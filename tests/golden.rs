@@ -27,7 +27,13 @@ fn measure(name: &str, freq: f64) -> Result<Value, Box<dyn std::error::Error>> {
         freq_hz: Some(freq),
         ..TrialOptions::default()
     };
-    let t = trial::run(&dir.join("video.mp4"), &layout, &robot, &options, |_, _, _, _| Ok(()))?;
+    let t = trial::run(
+        &dir.join("video.mp4"),
+        &layout,
+        &robot,
+        &options,
+        |_, _, _, _| Ok(()),
+    )?;
     let v = t.velocity.ok_or("no cycle velocity")?;
     let centroids: Vec<Value> = t
         .frames
@@ -58,16 +64,26 @@ fn samples_match_the_golden_files() -> TestResult {
             eprintln!("regenerated {}", path.display());
             continue;
         }
-        let golden: Value = serde_json::from_str(&std::fs::read_to_string(&path).map_err(|e| {
-            format!("{}: {e} (REGENERATE_GOLDEN=1 cargo test --release --test golden writes it)", path.display())
-        })?)?;
+        let golden: Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).map_err(|e| {
+                format!(
+                    "{}: {e} (REGENERATE_GOLDEN=1 cargo test --release --test golden writes it)",
+                    path.display()
+                )
+            })?)?;
         for key in ["vx", "vy", "vx_std", "vy_std"] {
             let (a, b) = (num(&now, key), num(&golden, key));
             assert!((a - b).abs() <= 0.02, "{name} {key}: {a} vs golden {b}");
         }
         assert_eq!(now["cycles"], golden["cycles"], "{name} cycles");
-        let (a, b) = (num(&now, "detected_fraction"), num(&golden, "detected_fraction"));
-        assert!((a - b).abs() <= 0.01, "{name} detected fraction {a} vs golden {b}");
+        let (a, b) = (
+            num(&now, "detected_fraction"),
+            num(&golden, "detected_fraction"),
+        );
+        assert!(
+            (a - b).abs() <= 0.01,
+            "{name} detected fraction {a} vs golden {b}"
+        );
         let (c, g) = (
             now["centroids"].as_array().ok_or("centroids")?,
             golden["centroids"].as_array().ok_or("golden centroids")?,
@@ -77,11 +93,17 @@ fn samples_match_the_golden_files() -> TestResult {
             match (p.as_array(), q.as_array()) {
                 (Some(p), Some(q)) => {
                     let d = (p[0].as_f64().unwrap_or(f64::NAN) - q[0].as_f64().unwrap_or(f64::NAN))
-                        .hypot(p[1].as_f64().unwrap_or(f64::NAN) - q[1].as_f64().unwrap_or(f64::NAN));
+                        .hypot(
+                            p[1].as_f64().unwrap_or(f64::NAN) - q[1].as_f64().unwrap_or(f64::NAN),
+                        );
                     assert!(d <= 0.05, "{name} frame {k}: centroid {d} from golden");
                 }
                 (None, None) => {}
-                _ => panic!("{name} frame {k}: tracked now {} vs golden {}", p.is_array(), q.is_array()),
+                _ => panic!(
+                    "{name} frame {k}: tracked now {} vs golden {}",
+                    p.is_array(),
+                    q.is_array()
+                ),
             }
         }
         let (c, g) = (

@@ -161,7 +161,12 @@ pub fn find_candidates_in(
     let (x0, y0, x1, y1) = match roi {
         Some((u0, v0, u1, v1)) => {
             let clamp = |v: f64, n: usize| ((v / 2.0).floor().max(0.0) as usize).min(n);
-            (clamp(u0, w), clamp(v0, h), clamp(u1 + 2.0, w), clamp(v1 + 2.0, h))
+            (
+                clamp(u0, w),
+                clamp(v0, h),
+                clamp(u1 + 2.0, w),
+                clamp(v1 + 2.0, h),
+            )
         }
         None => (0, 0, w, h),
     };

@@ -377,7 +377,9 @@ impl Tracker {
                     if observed.iter().flatten().count() < MIN_BANDS {
                         return None;
                     }
-                    fit = self.model.fit(&fit.state, observed, &FitSettings::default());
+                    fit = self
+                        .model
+                        .fit(&fit.state, observed, &FitSettings::default());
                 }
                 _ => break,
             }
@@ -462,11 +464,28 @@ impl Tracker {
             return;
         }
         let roi = wanted.iter().fold(
-            (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY),
-            |(a, b, c, d), p| (a.min(p.x - reach), b.min(p.y - reach), c.max(p.x + reach), d.max(p.y + reach)),
+            (
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ),
+            |(a, b, c, d), p| {
+                (
+                    a.min(p.x - reach),
+                    b.min(p.y - reach),
+                    c.max(p.x + reach),
+                    d.max(p.y + reach),
+                )
+            },
         );
-        let blobs =
-            colour::find_candidates_in(frame, &self.table, (0.08 * area).max(4.0), 6.0 * area, Some(roi));
+        let blobs = colour::find_candidates_in(
+            frame,
+            &self.table,
+            (0.08 * area).max(4.0),
+            6.0 * area,
+            Some(roi),
+        );
         let taken = |c: &Point2<f64>, obs: &[Option<BandObservation>]| {
             obs.iter()
                 .flatten()
@@ -503,7 +522,12 @@ impl Tracker {
         let t0 = std::time::Instant::now();
         let r = self.process_inner(frame, index, time_s);
         if std::env::var_os("SRS_DEBUG").is_some() {
-            eprintln!("frame {index}: {} evals, {:.1} ms, restarts {}", body::EVALS.load(std::sync::atomic::Ordering::Relaxed) - before, t0.elapsed().as_secs_f64() * 1e3, self.restarts);
+            eprintln!(
+                "frame {index}: {} evals, {:.1} ms, restarts {}",
+                body::EVALS.load(std::sync::atomic::Ordering::Relaxed) - before,
+                t0.elapsed().as_secs_f64() * 1e3,
+                self.restarts
+            );
         }
         r
     }
