@@ -13,6 +13,7 @@ use srs_track::trial::{self, Trial, TrialOptions};
 /// How a trial's measurement compares with its truth.
 #[derive(Debug)]
 struct Accuracy {
+    band_rms: Vec<f64>,
     vx_error: f64,
     vy_error: f64,
     speed: f64,
@@ -46,7 +47,7 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
         freq_hz: freq,
         ..TrialOptions::default()
     };
-    let trial = trial::run(&video.clone(), &layout, &robot, &options, |_, _, _, _| {
+    let trial = trial::run(&video, &layout, &robot, &options, |_, _, _, _| {
         Ok(())
     })?;
     let truth: serde_json::Value =
@@ -102,185 +103,12 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
             agree += usize::from(c == *t);
         }
     }
-    eprintln!(
-        "per band rms: {:?}",
-        sq.iter()
-            .map(|(s, k)| ((s / (*k).max(1) as f64).sqrt() * 100.0).round() / 100.0)
-            .collect::<Vec<_>>()
-    );
-    let rms: Vec<f64> = trial.frames.iter().filter_map(|f| f.fit_rms_px).collect();
-    eprintln!(
-        "fit rms median {:?}, tracked {} of {}, restarts {}",
-        rms.get(rms.len() / 2),
-        rms.len(),
-        trial.frames.len(),
-        trial.restarts
-    );
-    if let Some(cam) = trial.calibration.camera.as_ref() {
-        let f = &trial.frames[0];
-        for (i, b) in f.bands.iter().enumerate() {
-            if let (Some(b), Some(t)) = (b, bands.get(&(f.frame, i))) {
-                let p = cam.model.project(&nalgebra::Point3::new(t[0], t[1], t[2]));
-                let q = cam.model.project(&b.floor);
-                eprintln!(
-                    "band {i}: observed {:.1},{:.1} truth axis {:?} fitted axis {:?}",
-                    b.pixel.x,
-                    b.pixel.y,
-                    p.map(|p| format!("{:.1},{:.1}", p.x, p.y)),
-                    q.map(|p| format!("{:.1},{:.1}", p.x, p.y))
-                );
-            }
-        }
-    }
-    {
-        let metres = layout.units.metres();
-        let tracker = srs_track::track::Tracker::new(&robot, &trial.calibration, metres)?;
-        let model = tracker.model();
-        let f = &trial.frames[0];
-        let targets: Vec<nalgebra::Point3<f64>> = (0..n)
-            .map(|i| {
-                let t = bands[&(f.frame, i)];
-                nalgebra::Point3::new(t[0] * metres, t[1] * metres, t[2] * metres)
-            })
-            .collect();
-        let pts: Vec<(usize, nalgebra::Point3<f64>)> =
-            targets.iter().copied().enumerate().collect();
-        let start = model.straight_start(&pts).ok_or("start")?;
-        let truth_state = model.fit_points(&start, &targets);
-        let pose = truth_state.pose(model.geometry);
-        let worst = (0..n)
-            .map(|i| (model.band_point(&pose, i) - targets[i]).norm())
-            .fold(0.0, f64::max);
-        eprintln!("truth pose recovered to {:.3} mm", worst * 1e3);
-        let frame0 = srs_track::video::read_frame(&video, 0)?;
-        let obs = tracker.observe(&frame0, &truth_state);
-        let floor: Vec<(usize, nalgebra::Point3<f64>)> = obs
-            .iter()
-            .enumerate()
-            .filter_map(|(i, o)| Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?)))
-            .collect();
-        let scratch = model.fit_from_scratch(&obs, &floor).ok_or("scratch")?;
-        for shape in [false, true] {
-            let settings = srs_track::track::body::FitSettings {
-                shape,
-                ..Default::default()
-            };
-            let polished = model.fit(&scratch.state, &obs, &settings);
-            let from_truth = model.fit(&truth_state, &obs, &settings);
-            let bends = |st: &srs_track::track::body::BodyState| {
-                st.joints
-                    .iter()
-                    .map(|j| {
-                        let (p, t) = j.bend(0.013);
-                        format!("({p:.2},{t:.2})")
-                    })
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            };
-            eprintln!(
-                "  truth bends {} | scratch {} | from truth {}",
-                bends(&truth_state),
-                bends(&polished.state),
-                bends(&from_truth.state)
-            );
-            let res = |st: &srs_track::track::body::BodyState| {
-                let p = st.pose(model.geometry);
-                obs.iter()
-                    .enumerate()
-                    .map(|(i, o)| {
-                        o.map_or("-".to_string(), |o| {
-                            format!(
-                                "{:.2}",
-                                (model.predict_band(&p, i).unwrap_or_default() - o.centre).norm()
-                            )
-                        })
-                    })
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            };
-            eprintln!(
-                "  residuals truth {} | scratch {}",
-                res(&truth_state),
-                res(&polished.state)
-            );
-            eprintln!(
-                "shape {shape}: cost at truth {:.1}, fit from truth {:.1}, fit from scratch {:.1}",
-                model.cost(&truth_state, &obs, &settings),
-                model.cost(&from_truth.state, &obs, &settings),
-                model.cost(&polished.state, &obs, &settings)
-            );
-        }
-        for (i, b) in f.bands.iter().enumerate() {
-            if let Some(b) = b {
-                let a = model.appearance(&pose, i).ok_or("app")?;
-                eprintln!(
-                    "band {i}: observed - predicted at truth = {:.2?}",
-                    b.pixel - a.centre
-                );
-            }
-        }
-    }
-    for f in &trial.frames {
-        let e12 = match (&f.bands[n - 1], bands.get(&(f.frame, n - 1))) {
-            (Some(b), Some(t)) => format!(
-                "{:.1}",
-                ((b.floor.x - t[0]).powi(2) + (b.floor.y - t[1]).powi(2)).sqrt()
-            ),
-            _ => "-".into(),
-        };
-        let det = f
-            .bands
-            .iter()
-            .flatten()
-            .filter(|b| b.status == srs_track::track::BandStatus::Detected)
-            .count();
-        let errs: Vec<String> = f
-            .bands
-            .iter()
-            .enumerate()
-            .map(|(i, b)| match (b, bands.get(&(f.frame, i))) {
-                (Some(b), Some(t)) => format!(
-                    "{:.0}",
-                    10.0 * ((b.floor.x - t[0]).powi(2) + (b.floor.y - t[1]).powi(2)).sqrt()
-                ),
-                _ => "-".into(),
-            })
-            .collect();
-        let e12 = format!("{e12} mm: {}", errs.join(" "));
-        eprintln!(
-            "frame {}: rms {:?} detected {det} tip error {e12}",
-            f.frame,
-            f.fit_rms_px.map(|r| (r * 100.0).round() / 100.0)
-        );
-    }
-    for f in trial.frames.iter().step_by(45) {
-        let line: Vec<String> = f
-            .bands
-            .iter()
-            .enumerate()
-            .map(|(i, b)| match (b, bands.get(&(f.frame, i))) {
-                (Some(b), Some(t)) => format!(
-                    "{i}:{:.1}/{:.1}{}",
-                    b.floor.z,
-                    t[2],
-                    if b.status == srs_track::track::BandStatus::Detected {
-                        ""
-                    } else {
-                        "*"
-                    }
-                ),
-                _ => format!("{i}:-"),
-            })
-            .collect();
-        eprintln!("frame {} z fit/true: {}", f.frame, line.join(" "));
-    }
-    let worst_band_rms = sq
-        .iter()
-        .map(|(s, k)| (s / (*k).max(1) as f64).sqrt())
-        .fold(0.0, f64::max);
+    let band_rms: Vec<f64> = sq.iter().map(|(s, k)| (s / (*k).max(1) as f64).sqrt()).collect();
+    let worst_band_rms = band_rms.iter().copied().fold(0.0, f64::max);
     let v = trial.velocity.ok_or("no cycle velocity")?;
     let true_mode = truth["contacts_mode"].as_u64().ok_or("contacts_mode")? as usize;
     let accuracy = Accuracy {
+        band_rms,
         vx_error: v.vx - tvx,
         vy_error: v.vy - tvy,
         speed: tvx.hypot(tvy),
@@ -294,11 +122,81 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
     Ok((trial, accuracy))
 }
 
+impl Accuracy {
+    /// The issue's velocity criterion: within 1 % of the true speed or 0.2 units/s.
+    fn velocity_ok(&self) -> bool {
+        let tol = (0.01 * self.speed).max(0.2);
+        self.vx_error.abs() <= tol && self.vy_error.abs() <= tol
+    }
+
+    fn line(&self, name: &str) -> String {
+        format!(
+            "{name}: vx err {:+.3}, vy err {:+.3} (speed {:.2}); band rms worst {:.2} (per band {:.2?}); swaps {}; mode {:?} vs {}; counts agree {:.1} %; detected {:.1} %",
+            self.vx_error,
+            self.vy_error,
+            self.speed,
+            self.worst_band_rms,
+            self.band_rms,
+            self.swaps,
+            self.observed_mode,
+            self.true_mode,
+            100.0 * self.count_agreement,
+            100.0 * self.detected
+        )
+    }
+}
+
+/// The bundled samples: the velocity within the issue's bound; the helical-rolling
+/// sample without identity swaps and with the true contact mode. (Band positions
+/// and per-frame contact counts are printed, not asserted: see the README for
+/// where they stand.)
 #[test]
 fn samples_match_their_truth() -> TestResult {
     for (name, freq) in [("sidewinding", 1.0), ("helical-rolling", 0.5)] {
         let (_, a) = analyse(&repo_path(&format!("samples/{name}")), Some(freq))?;
-        eprintln!("{name}: {a:?}");
+        eprintln!("{}", a.line(name));
+        assert!(a.velocity_ok(), "{name}: velocity {a:?}");
+        if name == "helical-rolling" {
+            assert_eq!(a.swaps, 0, "{name}: identity swaps");
+            assert_eq!(a.observed_mode, Some(a.true_mode), "{name}: contact mode");
+        }
     }
+    Ok(())
+}
+
+/// Fresh synthetic trials, one folder each under `$SRS_TRIALS` (made with
+/// `srs-track synth`; see the README for the command that makes the tilt series).
+/// Prints every criterion of issue 5 per trial; asserts the velocity one.
+/// `SRS_TRIALS=/tmp/trials cargo test --release --test track -- --ignored --nocapture`
+#[test]
+#[ignore = "needs trials made by srs-track synth (minutes); set SRS_TRIALS"]
+fn fresh_trials_match_their_truth() -> TestResult {
+    let root = std::env::var("SRS_TRIALS").map_err(|_| "set SRS_TRIALS to a folder of synth trials")?;
+    let mut dirs: Vec<_> = std::fs::read_dir(&root)?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.join("truth.json").exists())
+        .collect();
+    dirs.sort();
+    let mut failed = Vec::new();
+    for dir in dirs {
+        let truth: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json"))?)?;
+        let freq = truth["frequency_hz"].as_f64();
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        match analyse(&dir, freq) {
+            Ok((_, a)) => {
+                eprintln!("{}", a.line(&name));
+                if !a.velocity_ok() {
+                    failed.push(name);
+                }
+            }
+            Err(e) => {
+                eprintln!("{name}: failed: {e}");
+                failed.push(name);
+            }
+        }
+    }
+    assert!(failed.is_empty(), "velocity outside the bound: {failed:?}");
     Ok(())
 }
