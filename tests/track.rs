@@ -47,9 +47,7 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
         freq_hz: freq,
         ..TrialOptions::default()
     };
-    let trial = trial::run(&video, &layout, &robot, &options, |_, _, _, _| {
-        Ok(())
-    })?;
+    let trial = trial::run(&video, &layout, &robot, &options, |_, _, _, _| Ok(()))?;
     let truth: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json"))?)?;
     let tvx = truth["vx"].as_f64().ok_or("vx")?;
@@ -103,7 +101,10 @@ fn analyse(dir: &Path, freq: Option<f64>) -> Result<(Trial, Accuracy), Box<dyn s
             agree += usize::from(c == *t);
         }
     }
-    let band_rms: Vec<f64> = sq.iter().map(|(s, k)| (s / (*k).max(1) as f64).sqrt()).collect();
+    let band_rms: Vec<f64> = sq
+        .iter()
+        .map(|(s, k)| (s / (*k).max(1) as f64).sqrt())
+        .collect();
     let worst_band_rms = band_rms.iter().copied().fold(0.0, f64::max);
     let v = trial.velocity.ok_or("no cycle velocity")?;
     let true_mode = truth["contacts_mode"].as_u64().ok_or("contacts_mode")? as usize;
@@ -171,7 +172,8 @@ fn samples_match_their_truth() -> TestResult {
 #[test]
 #[ignore = "needs trials made by srs-track synth (minutes); set SRS_TRIALS"]
 fn fresh_trials_match_their_truth() -> TestResult {
-    let root = std::env::var("SRS_TRIALS").map_err(|_| "set SRS_TRIALS to a folder of synth trials")?;
+    let root =
+        std::env::var("SRS_TRIALS").map_err(|_| "set SRS_TRIALS to a folder of synth trials")?;
     let mut dirs: Vec<_> = std::fs::read_dir(&root)?
         .flatten()
         .map(|e| e.path())
@@ -183,7 +185,10 @@ fn fresh_trials_match_their_truth() -> TestResult {
         let truth: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("truth.json"))?)?;
         let freq = truth["frequency_hz"].as_f64();
-        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
         match analyse(&dir, freq) {
             Ok((_, a)) => {
                 eprintln!("{}", a.line(&name));

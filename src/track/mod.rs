@@ -30,6 +30,8 @@ pub const MAX_FIT_RMS_PX: f64 = 1.5;
 /// A frame whose fit is worse than this (px RMS), or misses more than two bands, is
 /// also tried from scratch; the better of the two is kept.
 pub const RESTART_RMS_PX: f64 = 0.8;
+/// Every this many frames a fresh start is tried even on a good-looking track.
+pub const AUDIT_INTERVAL: u64 = 30;
 /// Frames between fresh starts tried on a doubtful (not lost) track.
 pub const RESTART_INTERVAL: u64 = 15;
 /// Fewest bands seen to fit the body in a frame.
@@ -547,9 +549,12 @@ impl Tracker {
             .state
             .clone()
             .and_then(|start| self.follow(frame, &start));
-        let doubtful = tracked.as_ref().is_none_or(|(fit, observed)| {
-            fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
-        });
+        // Also audit a good-looking track now and then: a body slid by one band along
+        // its chain, or bent the mirror way, can fit the image about as well.
+        let doubtful = index % AUDIT_INTERVAL == 0
+            || tracked.as_ref().is_none_or(|(fit, observed)| {
+                fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
+            });
         // A fresh start costs as much as dozens of tracked frames: when merely in
         // doubt (not lost), try one at most every RESTART_INTERVAL frames.
         let due = tracked.is_none()
