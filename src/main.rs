@@ -503,15 +503,11 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
         gait: gait_name,
         prediction: prediction.as_ref(),
     };
-    let t_report = std::time::Instant::now();
     let summary = report::track::summary(&trial, &context, args.fps.is_some());
     let written = report::track::write(&staging, &trial, &context, &summary)
         .and_then(|()| overlay.map_or(Ok(()), |o| o.finish()))
         .and_then(|()| report::commit_dir(&staging, &out));
     written.map_err(cleanup)?;
-    if std::env::var_os("SRS_DEBUG").is_some() {
-        eprintln!("report {:?}", t_report.elapsed());
-    }
     for w in &summary.warnings {
         eprintln!("warning: {w}");
     }

@@ -25,8 +25,6 @@ use nalgebra::{DMatrix, DVector, IsometryMatrix3, Matrix3, Point2, Point3, Rotat
 use crate::camera::Camera;
 use crate::model::kinematics::{RobotGeometry, RobotPose, SectionJoints};
 
-/// Debug counter.
-pub static EVALS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 /// Standard deviation of a band centre in the image (px).
 pub const PIXEL_SIGMA: f64 = 0.5;
 /// Tolerance of skin below the floor (m).
@@ -524,7 +522,6 @@ impl BodyModel {
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
     ) -> DVector<f64> {
-        EVALS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let pose = state.pose(self.geometry);
         let mut r = Vec::with_capacity(2 * observed.len() + self.floor_s.len() + 1 + step.len());
         for (i, obs) in observed.iter().enumerate() {

@@ -176,8 +176,8 @@ pub fn find_candidates_in(
             let mut sum = [0u32; 3];
             for (dy, dx) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
                 let p = ((2 * y + dy) * fw + 2 * x + dx) * 3;
-                for c in 0..3 {
-                    sum[c] += frame.bgr[p + c] as u32;
+                for (total, &byte) in sum.iter_mut().zip(&frame.bgr[p..p + 3]) {
+                    *total += byte as u32;
                 }
             }
             let mean = sum.map(|s| (s / 4) as u8);

@@ -520,21 +520,6 @@ impl Tracker {
 
     /// Tracks one frame.
     pub fn process(&mut self, frame: &Frame, index: u64, time_s: f64) -> FrameTrack {
-        let before = body::EVALS.load(std::sync::atomic::Ordering::Relaxed);
-        let t0 = std::time::Instant::now();
-        let r = self.process_inner(frame, index, time_s);
-        if std::env::var_os("SRS_DEBUG").is_some() {
-            eprintln!(
-                "frame {index}: {} evals, {:.1} ms, restarts {}",
-                body::EVALS.load(std::sync::atomic::Ordering::Relaxed) - before,
-                t0.elapsed().as_secs_f64() * 1e3,
-                self.restarts
-            );
-        }
-        r
-    }
-
-    fn process_inner(&mut self, frame: &Frame, index: u64, time_s: f64) -> FrameTrack {
         let n = self.model.band_s.len();
         let mut lost = FrameTrack {
             frame: index,
@@ -793,6 +778,7 @@ mod tests {
     /// The observation model against the renderer: band centres found in a clean
     /// render of a lifted, curved body land where `predict_band` puts them.
     #[test]
+    #[allow(clippy::print_stderr)]
     fn band_centres_match_the_observation_model() {
         for tilt in [0.0, 30.0, 45.0] {
             let model = body::tests::model(tilt);
@@ -832,8 +818,18 @@ mod tests {
                 let found = colour::refine_centre(&frame, &table, class, predicted, 8.0, 3);
                 let found = found.expect("band found");
                 errors.push((found.centre - predicted).norm());
+                // The blob's spread as the model has it (edge pixels that fail the
+                // colour test make it up to a fifth smaller).
                 let app = model.appearance(&pose, i).expect("visible");
-                eprintln!("{i}: cov found {:.1?} model {:.1?}", found.cov, app.cov);
+                let scale = app.cov[0].max(app.cov[2]);
+                for k in 0..3 {
+                    assert!(
+                        (found.cov[k] - app.cov[k]).abs() <= 0.3 * scale,
+                        "tilt {tilt} band {i}: covariance {:?} vs model {:?}",
+                        found.cov,
+                        app.cov
+                    );
+                }
                 observed.push(Some(BandObservation {
                     centre: found.centre,
                     cov: Some(found.cov),

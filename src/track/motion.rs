@@ -105,13 +105,13 @@ pub fn savitzky_golay_velocity(values: &[f64], fps: f64, window: usize) -> Vec<f
             let start = i.saturating_sub(half).min(n - w);
             // Least-squares quadratic in x = j - i; its slope at x = 0.
             let (mut s, mut m) = ([0.0f64; 5], [0.0f64; 3]);
-            for j in start..start + w {
+            for (j, &value) in values.iter().enumerate().skip(start).take(w) {
                 let x = j as f64 - i as f64;
                 let mut p = 1.0;
                 for k in 0..5 {
                     s[k] += p;
                     if k < 3 {
-                        m[k] += p * values[j];
+                        m[k] += p * value;
                     }
                     p *= x;
                 }
@@ -147,7 +147,7 @@ pub fn estimate_frequency(signal: &[Vec<f64>], fps: f64) -> Option<f64> {
         })
         .collect();
     let mean = d[1..].iter().sum::<f64>() / max_lag as f64;
-    if !(mean > 0.0) {
+    if mean.is_nan() || mean <= 0.0 {
         return None;
     }
     let dip = |k: usize| d[k] < d[k - 1] && d[k] <= d[k + 1] && d[k] < PERIOD_DIP * mean;
