@@ -299,11 +299,7 @@ fn unwritable_output_folder_is_a_clear_error() -> TestResult {
 
 #[test]
 fn commands_of_later_issues_say_so() {
-    let cases: [&[&str]; 3] = [
-        &["table", "a.json"],
-        &["batch", "trials.csv"],
-        &["video.mp4", "--calib", "floor.toml"],
-    ];
+    let cases: [&[&str]; 2] = [&["table", "a.json"], &["batch", "trials.csv"]];
     for args in cases {
         let (code, stderr) = failure(srs_track().args(args));
         assert_eq!(code, 2, "{args:?}");
