@@ -745,6 +745,17 @@ impl BodyModel {
         observed: &[Option<BandObservation>],
         floor_points: &[(usize, Point3<f64>)],
     ) -> Option<BodyFit> {
+        self.fit_from_scratch_with(observed, floor_points, true)
+    }
+
+    /// [`BodyModel::fit_from_scratch`]; without `search`, no mirror images and no
+    /// random bends are tried (a quick check, for audits of a running track).
+    pub fn fit_from_scratch_with(
+        &self,
+        observed: &[Option<BandObservation>],
+        floor_points: &[(usize, Point3<f64>)],
+        search: bool,
+    ) -> Option<BodyFit> {
         let mut state = self.planar_start(floor_points)?;
         let n = observed.len();
         let mut upto = 4;
@@ -764,8 +775,12 @@ impl BodyModel {
         }
         // Final polish with everything, restarting the prior from the last fit.
         let fit = self.fit(&state, observed, &FitSettings::default());
-        let fit = self.best_mirror(fit, observed);
-        let fit = self.best_of_random(fit, observed, RANDOM_STARTS, 1);
+        let fit = if search {
+            let fit = self.best_mirror(fit, observed);
+            self.best_of_random(fit, observed, RANDOM_STARTS, 1)
+        } else {
+            fit
+        };
         // A last polish with the full Jacobian every iteration.
         let precise = FitSettings {
             broyden: false,

@@ -267,7 +267,7 @@ impl Tracker {
     }
 
     /// Starts from nothing on `frame`: `None` if the bands are not found.
-    fn start(&mut self, frame: &Frame) -> Option<BodyState> {
+    fn start(&mut self, frame: &Frame, search: bool) -> Option<BodyState> {
         let chain = self.chain(frame);
         let n = self.model.band_s.len();
         if chain.len() < MIN_BANDS.min(n).max(3) {
@@ -298,7 +298,7 @@ impl Tracker {
                     .map(|p| (i, p)),
             );
         }
-        let fit = self.model.fit_from_scratch(&observed, &floor)?;
+        let fit = self.model.fit_from_scratch_with(&observed, &floor, search)?;
         (fit.rms_px < 3.0 * MAX_FIT_RMS_PX).then_some(fit.state)
     }
 
@@ -536,7 +536,8 @@ impl Tracker {
             .and_then(|start| self.follow(frame, &start));
         // Also audit a good-looking track now and then: a body slid by one band along
         // its chain, or bent the mirror way, can fit the image about as well.
-        let doubtful = index % AUDIT_INTERVAL == 0
+        let audit = index % AUDIT_INTERVAL == 0;
+        let doubtful = audit
             || tracked.as_ref().is_none_or(|(fit, observed)| {
                 fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
             });
@@ -550,7 +551,13 @@ impl Tracker {
             self.last_attempt = Some(index);
             // Lost, never found, or in doubt: start over on this frame too, and keep
             // whichever explains more bands better.
-            let fresh = self.start(frame).and_then(|s| {
+            // An audit of a good-looking track is a quick check; a doubtful or lost
+            // track gets the full search.
+            let search = !audit
+                || tracked.as_ref().is_none_or(|(fit, observed)| {
+                    fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
+                });
+            let fresh = self.start(frame, search).and_then(|s| {
                 let pose = s.pose(self.model.geometry);
                 let predicted: Vec<Option<Point2<f64>>> =
                     (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
