@@ -145,6 +145,15 @@ fn main() -> Result<()> {
     if !status.success() {
         return Err("ffmpeg could not build the 10x clip".into());
     }
+    // Steady state: the 10x clip (its loop seams make the tracker start over).
+    let (n, decode) = decode_only(&long)?;
+    let (_, job) = whole_job(&long, &dir.path().join("long-report"))?;
+    println!(
+        "pipeline sidewinding x10: {n} frames: decode only {:.1} fps, whole job {:.1} fps, ratio {:.2}",
+        n as f64 / decode,
+        n as f64 / job,
+        decode / job
+    );
     let (n1, short_kib) = child_peak(&video, &dir.path().join("short"))?;
     let (n10, long_kib) = child_peak(&long, &dir.path().join("long"))?;
     println!(

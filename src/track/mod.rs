@@ -298,7 +298,9 @@ impl Tracker {
                     .map(|p| (i, p)),
             );
         }
-        let fit = self.model.fit_from_scratch_with(&observed, &floor, search)?;
+        let fit = self
+            .model
+            .fit_from_scratch_with(&observed, &floor, search)?;
         (fit.rms_px < 3.0 * MAX_FIT_RMS_PX).then_some(fit.state)
     }
 
@@ -446,26 +448,39 @@ impl Tracker {
         fit.map(|f| (f, observed))
     }
 
-    /// Gives bands still missing in `observed` the nearest unclaimed band-coloured
-    /// blob of the frame within four band widths of their predicted positions.
+    /// Gives bands still missing in `observed` a band-coloured blob of the frame:
+    /// first by walking the chain outwards from the bands found (the next band is a
+    /// band spacing further along the body, on the floor, turning little: a fast
+    /// tip that left its predicted place is found again this way), then, for any
+    /// still missing, the nearest unclaimed blob within four band widths of its
+    /// predicted position.
     fn claim_blobs(
         &self,
         frame: &Frame,
         predicted: &[Option<Point2<f64>>],
         observed: &mut [Option<BandObservation>],
     ) {
+        let n = observed.len();
+        if observed.iter().all(|o| o.is_some()) {
+            return;
+        }
         let centre = Point2::new(frame.width as f64 / 2.0, frame.height as f64 / 2.0);
         let scale = self.scale_at(&centre);
         let area = self.band_area_m2 * scale * scale;
         let reach = 4.0 * self.band_area_m2.sqrt() * scale;
-        let wanted: Vec<Point2<f64>> = (0..observed.len())
-            .filter(|&i| observed[i].is_none())
-            .filter_map(|i| predicted[i])
-            .collect();
-        if wanted.is_empty() {
-            return;
-        }
-        let roi = wanted.iter().fold(
+        let spacing_m = self
+            .model
+            .band_s
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(0.0, f64::max);
+        let margin = 1.5 * spacing_m * scale + reach;
+        let points = predicted
+            .iter()
+            .flatten()
+            .copied()
+            .chain(observed.iter().flatten().map(|o| o.centre));
+        let roi = points.fold(
             (
                 f64::INFINITY,
                 f64::INFINITY,
@@ -474,13 +489,16 @@ impl Tracker {
             ),
             |(a, b, c, d), p| {
                 (
-                    a.min(p.x - reach),
-                    b.min(p.y - reach),
-                    c.max(p.x + reach),
-                    d.max(p.y + reach),
+                    a.min(p.x - margin),
+                    b.min(p.y - margin),
+                    c.max(p.x + margin),
+                    d.max(p.y + margin),
                 )
             },
         );
+        if !roi.0.is_finite() {
+            return;
+        }
         let blobs = colour::find_candidates_in(
             frame,
             &self.table,
@@ -488,12 +506,68 @@ impl Tracker {
             6.0 * area,
             Some(roi),
         );
+        let radius = (0.5 * self.band_area_m2.sqrt() * scale).max(4.0);
+        let r = self.model.geometry.radius;
+        let cam = &self.model.camera;
+        let on_floor = |p: &Point2<f64>| cam.pixel_to_plane(p, r);
         let taken = |c: &Point2<f64>, obs: &[Option<BandObservation>]| {
             obs.iter()
                 .flatten()
                 .any(|o| (o.centre - c).norm() < 0.5 * reach)
         };
-        for i in 0..observed.len() {
+        let claim = |b: &colour::Candidate| {
+            colour::refine_centre(frame, &self.table, b.class, b.centre, radius, 3).map(|r| {
+                BandObservation {
+                    centre: r.centre,
+                    cov: None,
+                }
+            })
+        };
+        // Walk the chain: forwards (from i - 1 to i), then backwards (from i + 1 to i).
+        for forwards in [true, false] {
+            let order: Vec<usize> = if forwards {
+                (1..n).collect()
+            } else {
+                (0..n.saturating_sub(1)).rev().collect()
+            };
+            for i in order {
+                let (prev, before) = if forwards {
+                    (i - 1, i.checked_sub(2))
+                } else {
+                    (i + 1, (i + 2 < n).then_some(i + 2))
+                };
+                if observed[i].is_some() {
+                    continue;
+                }
+                let Some(from) = observed[prev].and_then(|o| on_floor(&o.centre)) else {
+                    continue;
+                };
+                let spacing = (self.model.band_s[i] - self.model.band_s[prev]).abs();
+                let heading = before
+                    .and_then(|k| observed[k])
+                    .and_then(|o| on_floor(&o.centre))
+                    .map(|q| (from - q).normalize());
+                let best = blobs
+                    .iter()
+                    .filter(|b| b.class == self.classes[i] && !taken(&b.centre, observed))
+                    .filter_map(|b| {
+                        let q = on_floor(&b.centre)?;
+                        let d = (q - from).norm();
+                        if !(0.5 * spacing..=1.35 * spacing).contains(&d) {
+                            return None;
+                        }
+                        let turn = heading.map_or(0.0, |h| 1.0 - h.dot(&((q - from) / d)));
+                        let near =
+                            predicted[i].map_or(0.0, |p| (b.centre - p).norm() / (spacing * scale));
+                        Some((b, (d - spacing).abs() / spacing + 0.5 * turn + 0.3 * near))
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((b, _)) = best {
+                    observed[i] = claim(b);
+                }
+            }
+        }
+        for i in 0..n {
             if observed[i].is_some() {
                 continue;
             }
@@ -505,15 +579,7 @@ impl Tracker {
                 .filter(|(_, d)| *d < reach)
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             if let Some((b, _)) = best {
-                let radius = (0.5 * self.band_area_m2.sqrt() * scale).max(4.0);
-                if let Some(r) =
-                    colour::refine_centre(frame, &self.table, b.class, b.centre, radius, 3)
-                {
-                    observed[i] = Some(BandObservation {
-                        centre: r.centre,
-                        cov: None,
-                    });
-                }
+                observed[i] = claim(b);
             }
         }
     }
