@@ -68,6 +68,7 @@ fn whole_job(video: &Path, out: &Path) -> Result<(u64, f64)> {
         robot: &robot,
         gait: Some("sidewinding"),
         prediction: None,
+        trial: None,
     };
     let summary = report::summary(&t, &context, false);
     std::fs::create_dir_all(out)?;

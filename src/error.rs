@@ -82,6 +82,10 @@ pub enum Error {
     #[error("tracking: {0}")]
     Tracking(String),
 
+    /// Some trials of a batch failed (each is reported with its reason).
+    #[error("batch: {0}")]
+    Batch(String),
+
     /// The gait model could not produce a result (e.g. a degenerate body shape).
     #[error("gait model: {0}")]
     Model(String),
@@ -109,7 +113,7 @@ impl Error {
             | Error::Video { .. }
             | Error::Write { .. }
             | Error::NotImplemented(_) => 2,
-            Error::Model(_) | Error::Calibration(_) | Error::Tracking(_) => 1,
+            Error::Model(_) | Error::Calibration(_) | Error::Tracking(_) | Error::Batch(_) => 1,
         }
     }
 }

@@ -22,6 +22,7 @@
 //! - **Time:** `t = frame / fps`; in the model, the phase `t/T` of one gait period.
 //! - **Robot:** arc length `s` from the base end (ξ = 0, section 1) to the tip (ξ = n).
 
+pub mod batch;
 pub mod calibration;
 pub mod camera;
 pub mod config;

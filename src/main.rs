@@ -71,6 +71,12 @@ struct MainArgs {
     /// End of the part to analyse (s).
     #[arg(long)]
     end: Option<f64>,
+    /// A label for the trial (in `summary.json`, for tables).
+    #[arg(long)]
+    label: Option<String>,
+    /// The actuation pressure (bar), for tables.
+    #[arg(long)]
+    pressure: Option<f64>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -97,22 +103,32 @@ enum Command {
     Synth(SynthArgs),
     /// The paper's velocity table from many trials.
     Table {
-        /// Trial summaries (`summary.json`).
+        /// Trial summaries (`summary.json`), or report folders holding one.
+        #[arg(required = true)]
         summaries: Vec<PathBuf>,
+        /// Rows: gait (like the paper's Table I), trial, or gait,pressure,freq.
+        #[arg(long, default_value = "gait")]
+        by: String,
         /// Output format: md, tex or csv.
-        #[arg(long)]
-        format: Option<String>,
+        #[arg(long, default_value = "md")]
+        format: String,
     },
     /// Every trial of a manifest, then the combined table and sweep plots.
     Batch {
-        /// The manifest (`TRIALS.csv`).
+        /// The manifest (`TRIALS.csv`: video,calib,robot,gait,freq_hz,pressure_bar,label).
         trials: PathBuf,
-        /// Output folder.
+        /// Output folder; default `reports/<manifest stem>/`.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Parallel jobs.
+        /// Trials run at once; default the number of cores.
         #[arg(long)]
         jobs: Option<usize>,
+        /// Redo trials whose report is newer than their inputs.
+        #[arg(long)]
+        force: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
     },
 }
 
@@ -314,8 +330,18 @@ fn run(cli: Cli) -> Result<(), Error> {
             out,
         }) => run_calibrate(&image_or_video, &calib, out),
         Some(Command::Synth(args)) => run_synth(args),
-        Some(Command::Table { .. }) => Err(Error::NotImplemented("srs-track table")),
-        Some(Command::Batch { .. }) => Err(Error::NotImplemented("srs-track batch")),
+        Some(Command::Table {
+            summaries,
+            by,
+            format,
+        }) => run_table(&summaries, &by, &format),
+        Some(Command::Batch {
+            trials,
+            out,
+            jobs,
+            force,
+            quiet,
+        }) => run_batch(&trials, out, jobs, force, quiet),
         None => match cli.main.video.clone() {
             Some(video) => run_main(&video, cli.main),
             None => Err(Error::InvalidArgument {
@@ -326,6 +352,184 @@ fn run(cli: Cli) -> Result<(), Error> {
             }),
         },
     }
+}
+
+/// Files `batch` writes into its folder.
+const BATCH_FILES: [&str; 8] = [
+    "batch.md",
+    "table.md",
+    "table.tex",
+    "table.csv",
+    "sweep.md",
+    "sweep.csv",
+    "sweep.png",
+    "sweep.svg",
+];
+
+fn run_batch(
+    manifest: &Path,
+    out: Option<PathBuf>,
+    jobs: Option<usize>,
+    force: bool,
+    quiet: bool,
+) -> Result<(), Error> {
+    use srs_track::batch::{self, Outcome};
+    use srs_track::report::table;
+    let (rows, bad) = batch::read_manifest(manifest)?;
+    let stem = manifest
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let out = out.unwrap_or_else(|| Path::new("reports").join(stem));
+    for name in BATCH_FILES {
+        refuse_overwriting(manifest, &out.join(name))?;
+    }
+    if jobs == Some(0) {
+        return Err(Error::InvalidArgument {
+            flag: "--jobs".into(),
+            message: "must be at least 1".into(),
+        });
+    }
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    report::create_out_dir(&out)?;
+    let exe = std::env::current_exe().map_err(|e| Error::Read {
+        path: PathBuf::from("srs-track"),
+        source: e,
+    })?;
+    let bar = progress_bar(quiet);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{msg:>8} [{bar:30}] {pos}/{len} trials, {elapsed} elapsed, {eta} left",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar.set_message("batch");
+    bar.set_length(rows.len() as u64);
+    let outcomes = batch::run(&exe, &rows, &out, jobs, force, &|| bar.inc(1));
+    bar.finish_and_clear();
+    // The status of every row, good and bad.
+    let mut lines: Vec<(usize, String, String)> = Vec::new();
+    let mut failed = bad.len();
+    let mut summaries = Vec::new();
+    for (row, outcome) in rows.iter().zip(&outcomes) {
+        let status = match outcome {
+            Outcome::Done => "done".to_string(),
+            Outcome::Skipped => "skipped (report newer than its inputs)".to_string(),
+            Outcome::Failed(reason) => {
+                failed += 1;
+                eprintln!(
+                    "warning: trial {} (line {}) failed: {reason}",
+                    row.label, row.line
+                );
+                format!("failed: {reason}")
+            }
+        };
+        if !matches!(outcome, Outcome::Failed(_)) {
+            let path = out.join(&row.label).join("summary.json");
+            match table::read_summary(&path) {
+                Ok(s) => summaries.push((path, row.label.clone(), s)),
+                Err(e) => eprintln!("warning: trial {}: {e}", row.label),
+            }
+        }
+        lines.push((row.line, row.label.clone(), status));
+    }
+    for b in &bad {
+        eprintln!(
+            "warning: line {} ({}) not run: {}",
+            b.line,
+            b.label.as_deref().unwrap_or("no label"),
+            b.reason
+        );
+        lines.push((
+            b.line,
+            b.label.clone().unwrap_or_else(|| "–".into()),
+            format!("not run: {}", b.reason),
+        ));
+    }
+    lines.sort();
+    let mut md = format!(
+        "# srs-track batch: {}
+
+| line | trial | status |
+|---|---|---|
+",
+        manifest.display()
+    );
+    for (line, label, status) in &lines {
+        md.push_str(&format!(
+            "| {line} | {label} | {} |
+",
+            status.replace('|', "/")
+        ));
+    }
+    report::write_atomic(&out.join("batch.md"), |w| w.write_all(md.as_bytes()))?;
+    if !summaries.is_empty() {
+        let pairs: Vec<(PathBuf, table::TrialSummary)> = summaries
+            .iter()
+            .map(|(p, _, s)| (p.clone(), s.clone()))
+            .collect();
+        let by_gait = table::build(&pairs, table::GroupBy::Gait)?;
+        let sweep = table::build(&pairs, table::GroupBy::GaitPressureFreq)?;
+        for (name, text) in [
+            ("table.md", table::render(&by_gait, table::Format::Markdown)),
+            ("table.tex", table::render(&by_gait, table::Format::Latex)),
+            ("table.csv", table::render(&by_gait, table::Format::Csv)),
+            ("sweep.md", table::render(&sweep, table::Format::Markdown)),
+            ("sweep.csv", table::render(&sweep, table::Format::Csv)),
+        ] {
+            report::write_atomic(&out.join(name), |w| w.write_all(text.as_bytes()))?;
+        }
+        let labelled: Vec<(String, table::TrialSummary)> = summaries
+            .iter()
+            .map(|(_, l, s)| (l.clone(), s.clone()))
+            .collect();
+        report::plots::render(
+            &table::SweepChart { trials: &labelled },
+            &out,
+            "sweep",
+            (1200, 900),
+        )?;
+        print!("{}", table::render(&by_gait, table::Format::Markdown));
+    }
+    println!(
+        "{} trials: {} done, {} skipped, {failed} failed or not run; wrote {}",
+        rows.len() + bad.len(),
+        outcomes.iter().filter(|o| **o == Outcome::Done).count(),
+        outcomes.iter().filter(|o| **o == Outcome::Skipped).count(),
+        out.display()
+    );
+    if failed > 0 {
+        return Err(Error::Batch(format!(
+            "{failed} of {} trials failed or could not run; reasons in {}",
+            rows.len() + bad.len(),
+            out.join("batch.md").display()
+        )));
+    }
+    Ok(())
+}
+
+fn run_table(paths: &[PathBuf], by: &str, format: &str) -> Result<(), Error> {
+    use srs_track::report::table;
+    let by = table::GroupBy::parse(by).ok_or_else(|| Error::InvalidArgument {
+        flag: "--by".into(),
+        message: format!("must be gait, trial or gait,pressure,freq, got {by:?}"),
+    })?;
+    let format = table::Format::parse(format).ok_or_else(|| Error::InvalidArgument {
+        flag: "--format".into(),
+        message: format!("must be md, tex or csv, got {format:?}"),
+    })?;
+    let mut summaries = Vec::new();
+    for p in paths {
+        let file = if p.is_dir() {
+            p.join("summary.json")
+        } else {
+            p.clone()
+        };
+        summaries.push((file.clone(), table::read_summary(&file)?));
+    }
+    print!("{}", table::render(&table::build(&summaries, by)?, format));
+    Ok(())
 }
 
 fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
@@ -497,11 +701,17 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
         },
         None => None,
     };
+    let trial_info =
+        (args.label.is_some() || args.pressure.is_some()).then(|| report::track::TrialSummary {
+            label: args.label.clone(),
+            pressure_bar: args.pressure,
+        });
     let context = report::track::ReportContext {
         layout: &layout,
         robot: &robot,
         gait: gait_name,
         prediction: prediction.as_ref(),
+        trial: trial_info.as_ref(),
     };
     let summary = report::track::summary(&trial, &context, args.fps.is_some());
     let written = report::track::write(&staging, &trial, &context, &summary)

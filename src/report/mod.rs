@@ -7,6 +7,7 @@
 pub mod calibration;
 pub mod model;
 pub mod plots;
+pub mod table;
 pub mod track;
 
 use std::io::Write;

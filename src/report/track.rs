@@ -56,6 +56,17 @@ pub struct ReportContext<'a> {
     pub gait: Option<&'a str>,
     /// The gait model's prediction for that gait.
     pub prediction: Option<&'a ModelResult>,
+    /// The trial's label and pressure, from a batch manifest or `--label/--pressure`.
+    pub trial: Option<&'a TrialSummary>,
+}
+
+/// `summary.json` → `trial`: what a manifest says of the trial.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct TrialSummary {
+    /// The trial's label.
+    pub label: Option<String>,
+    /// Actuation pressure (bar).
+    pub pressure_bar: Option<f64>,
 }
 
 /// `summary.json`.
@@ -77,6 +88,9 @@ pub struct Summary {
     pub displacement: Option<DisplacementSummary>,
     /// Observed and predicted contacts.
     pub contacts: ContactsSummary,
+    /// The trial's label and pressure, if given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub trial: Option<TrialSummary>,
     /// True when the clip ended early (truncated or undecodable).
     pub partial: bool,
     /// Things a reader should know.
@@ -308,6 +322,7 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
                 .map(|p| string_keys(predict::histogram(&p.contact_counts()))),
             agreement,
         },
+        trial: context.trial.cloned(),
         partial: trial.partial,
         warnings: trial.warnings.clone(),
     }
