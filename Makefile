@@ -2,8 +2,9 @@
 #   make demo   install what is missing, build, run the main job on the bundled samples
 #   make test   install what is missing, build, run the whole test suite, fmt, clippy
 #   make samples  regenerate samples/ with srs-track synth (deterministic: fixed seeds)
+#   make sweep    make the sweep sample's clips (samples/sweep/, not committed) and batch them
 
-.PHONY: demo test deps bench samples
+.PHONY: demo test deps bench samples sweep
 
 CARGO ?= cargo
 
@@ -32,3 +33,11 @@ samples: deps
 	./target/release/srs-track synth --gait helical-rolling --seed 2 $(SAMPLE_ARGS) --out samples/helical-rolling
 	ffmpeg -v error -y -i samples/sidewinding/video.mp4 -vf "select=eq(n\,90)" -frames:v 1 -q:v 3 docs/sample-sidewinding.jpg
 	ffmpeg -v error -y -i samples/helical-rolling/video.mp4 -vf "select=eq(n\,90)" -frames:v 1 -q:v 3 docs/sample-helical-rolling.jpg
+
+# The sweep sample: 2 gaits x 3 frequencies, 4 s each, then the batch over its manifest.
+SWEEP_ARGS = --duration 4 --width 1280 --height 720 --quiet
+sweep: deps
+	$(CARGO) build --release --locked
+	for f in 0.75 1.0 1.25; do ./target/release/srs-track synth --gait sidewinding --freq $$f --seed 21 $(SWEEP_ARGS) --out samples/sweep/sidewinding-$$f || exit 1; done
+	for f in 0.25 0.5 0.75; do ./target/release/srs-track synth --gait helical-rolling --freq $$f --seed 22 $(SWEEP_ARGS) --out samples/sweep/helical-rolling-$$f || exit 1; done
+	./target/release/srs-track batch samples/sweep/trials.csv --out reports/sweep
