@@ -34,8 +34,8 @@ samples: deps
 	ffmpeg -v error -y -i samples/sidewinding/video.mp4 -vf "select=eq(n\,90)" -frames:v 1 -q:v 3 docs/sample-sidewinding.jpg
 	ffmpeg -v error -y -i samples/helical-rolling/video.mp4 -vf "select=eq(n\,90)" -frames:v 1 -q:v 3 docs/sample-helical-rolling.jpg
 
-# The sweep sample: 2 gaits x 3 frequencies, 4 s each, then the batch over its manifest.
-SWEEP_ARGS = --duration 4 --width 1280 --height 720 --quiet
+# The sweep sample: 2 gaits x 3 frequencies, 4.5 s each, then the batch over its manifest.
+SWEEP_ARGS = --duration 4.5 --width 1280 --height 720 --quiet
 sweep: deps
 	$(CARGO) build --release --locked
 	for f in 0.75 1.0 1.25; do ./target/release/srs-track synth --gait sidewinding --freq $$f --seed 21 $(SWEEP_ARGS) --out samples/sweep/sidewinding-$$f || exit 1; done
