@@ -559,10 +559,10 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
                     flag: flag.into(),
                     message: format!(
                         "must be a finite {}, got {v}",
-                        if flag == "--fps" {
-                            "frame rate in (0, 10000]"
-                        } else {
-                            "time ≥ 0 s"
+                        match flag {
+                            "--fps" => "frame rate in (0, 10000]",
+                            "--pressure" => "pressure ≥ 0 bar",
+                            _ => "time ≥ 0 s",
                         }
                     ),
                 });
