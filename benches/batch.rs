@@ -18,7 +18,10 @@ fn main() -> Result<()> {
     let dir = tempfile::tempdir()?;
     let manifest = dir.path().join("trials.csv");
     let mut text = String::from("video,calib,robot,gait,freq_hz,pressure_bar,label\n");
-    for (gait, freqs) in [("sidewinding", [0.5, 1.0, 1.5]), ("helical-rolling", [0.25, 0.5, 1.0])] {
+    for (gait, freqs) in [
+        ("sidewinding", [0.5, 1.0, 1.5]),
+        ("helical-rolling", [0.25, 0.5, 1.0]),
+    ] {
         let d = root.join("samples").join(gait);
         for f in freqs {
             text.push_str(&format!(
@@ -42,7 +45,9 @@ fn main() -> Result<()> {
             .args(["--jobs", jobs, "--force", "--quiet"])
             .output()?;
         if !status.status.success() {
-            return Err(format!("batch failed: {}", String::from_utf8_lossy(&status.stderr)).into());
+            return Err(
+                format!("batch failed: {}", String::from_utf8_lossy(&status.stderr)).into(),
+            );
         }
         times.push(start.elapsed().as_secs_f64());
     }

@@ -19,6 +19,9 @@ fn row(gait: &str, freq: f64, pressure: f64, label: &str) -> String {
     )
 }
 
+/// vx, vy and speed of each trial of a group.
+type Velocities = (Vec<f64>, Vec<f64>, Vec<f64>);
+
 const HEADER: &str = "video,calib,robot,gait,freq_hz,pressure_bar,label\n";
 
 fn six_trials(manifest: &Path) -> std::io::Result<()> {
@@ -72,7 +75,7 @@ fn a_batch_writes_every_report_and_tables_that_equal_the_summaries() -> TestResu
         assert!(out.join(name).is_file(), "{name}");
     }
     // Recompute Table I from the six summaries.
-    let mut by_gait: BTreeMap<String, (Vec<f64>, Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    let mut by_gait: BTreeMap<String, Velocities> = BTreeMap::new();
     for entry in std::fs::read_dir(&out)?.flatten() {
         let summary = entry.path().join("summary.json");
         if !summary.is_file() {

@@ -367,21 +367,18 @@ pub fn render(table: &Table, format: Format) -> String {
                     other => other.to_string(),
                 })
                 .collect();
-            header.extend(
-                [
-                    format!("vx_{u}_s"),
-                    format!("vx_std_{u}_s"),
-                    format!("vy_{u}_s"),
-                    format!("vy_std_{u}_s"),
-                    format!("speed_{u}_s"),
-                    format!("speed_std_{u}_s"),
-                    "n".into(),
-                    "freq_hz".into(),
-                    "observed_mode".into(),
-                    "predicted_mode".into(),
-                ]
-                .into_iter(),
-            );
+            header.extend([
+                format!("vx_{u}_s"),
+                format!("vx_std_{u}_s"),
+                format!("vy_{u}_s"),
+                format!("vy_std_{u}_s"),
+                format!("speed_{u}_s"),
+                format!("speed_std_{u}_s"),
+                "n".into(),
+                "freq_hz".into(),
+                "observed_mode".into(),
+                "predicted_mode".into(),
+            ]);
             let mut w = csv::Writer::from_writer(Vec::new());
             let _ = w.write_record(&header);
             for r in &table.rows {
@@ -414,6 +411,9 @@ pub fn render(table: &Table, format: Format) -> String {
     out
 }
 
+/// One trial in a sweep plot: frequency and (speed, vx, vy).
+type SweepPoint = (f64, [f64; 3]);
+
 /// Sweep plots: speed, `Vx` and `Vy` against the gait frequency (one line per gait
 /// and pressure), and the contact agreement of every trial.
 pub struct SweepChart<'a> {
@@ -433,7 +433,7 @@ impl crate::report::plots::Chart for SweepChart<'_> {
             .map_or("cm".to_string(), |t| t.1.units.clone());
         let panels = root.split_evenly((2, 2));
         // Lines: (gait, pressure) → points (freq, [speed, vx, vy]) sorted by freq.
-        let mut lines: BTreeMap<(String, String), Vec<(f64, [f64; 3])>> = BTreeMap::new();
+        let mut lines: BTreeMap<(String, String), Vec<SweepPoint>> = BTreeMap::new();
         for (_, t) in self.trials {
             if let (Some(f), Some(v)) = (t.gait.frequency_hz, &t.velocity) {
                 let key = (
@@ -449,7 +449,7 @@ impl crate::report::plots::Chart for SweepChart<'_> {
         for points in lines.values_mut() {
             points.sort_by(|a, b| a.0.total_cmp(&b.0));
         }
-        let all: Vec<&(f64, [f64; 3])> = lines.values().flatten().collect();
+        let all: Vec<&SweepPoint> = lines.values().flatten().collect();
         let (f0, f1) = all
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
