@@ -298,13 +298,13 @@ fn unwritable_output_folder_is_a_clear_error() -> TestResult {
 }
 
 #[test]
-fn commands_of_later_issues_say_so() {
-    let cases: [&[&str]; 2] = [&["table", "a.json"], &["batch", "trials.csv"]];
+fn table_and_batch_refuse_missing_files() {
+    let cases: [&[&str]; 2] = [&["table", "no-such.json"], &["batch", "no-such.csv"]];
     for args in cases {
         let (code, stderr) = failure(srs_track().args(args));
         assert_eq!(code, 2, "{args:?}");
         assert_one_error_line(&stderr);
-        assert!(stderr.contains("not implemented"), "{stderr}");
+        assert!(stderr.contains("no-such"), "{stderr}");
     }
 }
 

@@ -293,14 +293,17 @@ pub fn render(table: &Table, format: Format) -> String {
     match format {
         Format::Markdown => {
             let mut header: Vec<String> = table.key_names.iter().map(|s| s.to_string()).collect();
+            let freq_column = !table.key_names.contains(&"f (Hz)");
             header.extend([
                 format!("Vx ({u}/s)"),
                 format!("Vy ({u}/s)"),
                 format!("speed ({u}/s)"),
                 "n".into(),
-                "f (Hz)".into(),
-                "contacts observed / predicted".into(),
             ]);
+            if freq_column {
+                header.push("f (Hz)".into());
+            }
+            header.push("contacts observed / predicted".into());
             out.push_str(&format!("| {} |\n", header.join(" | ")));
             out.push_str(&format!("|{}\n", "---|".repeat(header.len())));
             for r in &table.rows {
@@ -310,9 +313,15 @@ pub fn render(table: &Table, format: Format) -> String {
                     pm(r.vy, r.n, " ± "),
                     pm(r.speed, r.n, " ± "),
                     r.n.to_string(),
-                    r.freq_hz.map_or("–".into(), |f| format!("{f:.2}")),
-                    format!("{} / {}", opt(r.observed_mode), opt(r.predicted_mode)),
                 ]);
+                if freq_column {
+                    cells.push(r.freq_hz.map_or("–".into(), |f| format!("{f:.2}")));
+                }
+                cells.push(format!(
+                    "{} / {}",
+                    opt(r.observed_mode),
+                    opt(r.predicted_mode)
+                ));
                 out.push_str(&format!("| {} |\n", cells.join(" | ")));
             }
             out.push_str("\nMean ± standard deviation over the trials of each row (n trials); a trial's velocity is its centroid's mean over whole gait cycles.\n");
