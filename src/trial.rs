@@ -100,6 +100,13 @@ impl Trial {
         detected as f64 / total.max(1) as f64
     }
 
+    /// First and last frame times (s); a span of at least 1 µs.
+    pub fn time_span(&self) -> (f64, f64) {
+        let t0 = self.frames.first().map_or(0.0, |f| f.time_s);
+        let t1 = self.frames.last().map_or(1.0, |f| f.time_s).max(t0 + 1e-6);
+        (t0, t1)
+    }
+
     /// Observed contact counts of the frames whose fit succeeded.
     pub fn contact_counts(&self) -> Vec<usize> {
         self.frames.iter().filter_map(|f| f.contacts).collect()

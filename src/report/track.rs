@@ -693,13 +693,7 @@ impl Chart for VelocityChart<'_> {
             .zip(&self.trial.velocities)
             .filter_map(|(f, v)| v.map(|v| (f.time_s, v)))
             .collect();
-        let t0 = self.trial.frames.first().map_or(0.0, |f| f.time_s);
-        let t1 = self
-            .trial
-            .frames
-            .last()
-            .map_or(1.0, |f| f.time_s)
-            .max(t0 + 1e-6);
+        let (t0, t1) = self.trial.time_span();
         let extent = series
             .iter()
             .flat_map(|(_, v)| v.iter().map(|x| x.abs()))
@@ -757,13 +751,7 @@ struct ContactsChart<'a> {
 
 impl Chart for ContactsChart<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
-        let t0 = self.trial.frames.first().map_or(0.0, |f| f.time_s);
-        let t1 = self
-            .trial
-            .frames
-            .last()
-            .map_or(1.0, |f| f.time_s)
-            .max(t0 + 1e-6);
+        let (t0, t1) = self.trial.time_span();
         let observed: Vec<(f64, usize)> = self
             .trial
             .frames

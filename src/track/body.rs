@@ -740,12 +740,8 @@ impl BodyModel {
     /// Fits a body to bands seen in one frame with nothing to start from: a straight
     /// body along the first bands, then the bands added a few at a time along the body
     /// (a chain bends into place one section after another).
-    pub fn fit_from_scratch(
-        &self,
-        observed: &[Option<BandObservation>],
-        floor_points: &[(usize, Point3<f64>)],
-    ) -> Option<BodyFit> {
-        self.fit_from_scratch_with(observed, floor_points, true)
+    pub fn fit_from_scratch(&self, observed: &[Option<BandObservation>]) -> Option<BodyFit> {
+        self.fit_from_scratch_with(observed, true)
     }
 
     /// [`BodyModel::fit_from_scratch`]; without `search`, no mirror images and no
@@ -753,10 +749,20 @@ impl BodyModel {
     pub fn fit_from_scratch_with(
         &self,
         observed: &[Option<BandObservation>],
-        floor_points: &[(usize, Point3<f64>)],
         search: bool,
     ) -> Option<BodyFit> {
-        let mut state = self.planar_start(floor_points)?;
+        // The bands seen as if on the floor (axis at the skin radius).
+        let floor_points: Vec<(usize, Point3<f64>)> = observed
+            .iter()
+            .enumerate()
+            .filter_map(|(i, o)| {
+                let p = self
+                    .camera
+                    .pixel_to_plane(&o.as_ref()?.centre, self.geometry.radius)?;
+                Some((i, p))
+            })
+            .collect();
+        let mut state = self.planar_start(&floor_points)?;
         let n = observed.len();
         let mut upto = 4;
         loop {
@@ -977,15 +983,7 @@ pub(crate) mod tests {
                     })
                 })
                 .collect();
-            // Start from the bands on the floor, as the tracker does.
-            let floor: Vec<(usize, Point3<f64>)> = observed
-                .iter()
-                .enumerate()
-                .filter_map(|(i, o)| {
-                    Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?))
-                })
-                .collect();
-            let fit = model.fit_from_scratch(&observed, &floor).expect("fit");
+            let fit = model.fit_from_scratch(&observed).expect("fit");
             let fitted = fit.state.pose(model.geometry);
             let worst = (0..13)
                 .map(|i| (model.band_point(&fitted, i) - model.band_point(&pose, i)).norm())

@@ -273,9 +273,7 @@ impl Tracker {
         if chain.len() < MIN_BANDS.min(n).max(3) {
             return None;
         }
-        let r = self.model.geometry.radius;
         let mut observed = vec![None; n];
-        let mut floor = Vec::new();
         for &(i, pixel) in &chain {
             let scale = self.scale_at(&pixel);
             let refined = colour::refine_centre(
@@ -291,16 +289,8 @@ impl Tracker {
                 centre: refined,
                 cov: None,
             });
-            floor.extend(
-                self.model
-                    .camera
-                    .pixel_to_plane(&refined, r)
-                    .map(|p| (i, p)),
-            );
         }
-        let fit = self
-            .model
-            .fit_from_scratch_with(&observed, &floor, search)?;
+        let fit = self.model.fit_from_scratch_with(&observed, search)?;
         (fit.rms_px < 3.0 * MAX_FIT_RMS_PX).then_some(fit.state)
     }
 
@@ -912,14 +902,7 @@ mod tests {
             {
                 eprintln!("tilt {tilt}: band centre vs model (px): {errors:.2?}");
             }
-            let floor: Vec<(usize, Point3<f64>)> = observed
-                .iter()
-                .enumerate()
-                .filter_map(|(i, o)| {
-                    Some((i, model.camera.pixel_to_plane(&o.as_ref()?.centre, 0.02)?))
-                })
-                .collect();
-            let scratch = model.fit_from_scratch(&observed, &floor).expect("fit");
+            let scratch = model.fit_from_scratch(&observed).expect("fit");
             for shape in [false, true] {
                 let settings = FitSettings {
                     shape,
