@@ -243,6 +243,59 @@ pub fn main_job_args(row: &TrialRow, dir: &Path) -> Vec<std::ffi::OsString> {
     args
 }
 
+/// Runs one trial as a child process; a stop request ([`crate::interrupt`]) kills it
+/// (its report folder keeps the old report or none).
+fn run_trial(exe: &Path, row: &TrialRow, dir: &Path) -> Outcome {
+    use std::io::Read;
+    use std::process::Stdio;
+    if crate::interrupt::requested() {
+        return Outcome::Failed("interrupted".into());
+    }
+    let child = std::process::Command::new(exe)
+        .args(main_job_args(row, dir))
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn();
+    let mut child = match child {
+        Ok(c) => c,
+        Err(e) => return Outcome::Failed(format!("cannot run {}: {e}", exe.display())),
+    };
+    let reader = child.stderr.take().map(|mut pipe| {
+        std::thread::spawn(move || {
+            let mut text = String::new();
+            let _ = pipe.read_to_string(&mut text);
+            text
+        })
+    });
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(status)) => break Ok(status),
+            Ok(None) if crate::interrupt::requested() => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Outcome::Failed("interrupted".into());
+            }
+            Ok(None) => std::thread::sleep(std::time::Duration::from_millis(20)),
+            Err(e) => break Err(e),
+        }
+    };
+    let stderr = reader.and_then(|r| r.join().ok()).unwrap_or_default();
+    match status {
+        Ok(s) if s.success() => Outcome::Done,
+        Ok(s) => {
+            let reason = stderr
+                .lines()
+                .rev()
+                .find(|l| l.starts_with("error:"))
+                .map(|l| l.trim_start_matches("error:").trim().to_string())
+                .unwrap_or_else(|| format!("exited with {s}"));
+            Outcome::Failed(reason)
+        }
+        Err(e) => Outcome::Failed(format!("cannot wait for {}: {e}", exe.display())),
+    }
+}
+
 /// Runs `rows` with `exe` (the `srs-track` binary), `jobs` at a time, into
 /// `out/<label>/`; `done()` is called after each trial.
 pub fn run(
@@ -264,23 +317,7 @@ pub fn run(
                 let outcome = if !force && up_to_date(row, &dir) {
                     Outcome::Skipped
                 } else {
-                    match std::process::Command::new(exe)
-                        .args(main_job_args(row, &dir))
-                        .output()
-                    {
-                        Ok(o) if o.status.success() => Outcome::Done,
-                        Ok(o) => {
-                            let stderr = String::from_utf8_lossy(&o.stderr);
-                            let reason = stderr
-                                .lines()
-                                .rev()
-                                .find(|l| l.starts_with("error:"))
-                                .map(|l| l.trim_start_matches("error:").trim().to_string())
-                                .unwrap_or_else(|| format!("exited with {}", o.status));
-                            Outcome::Failed(reason)
-                        }
-                        Err(e) => Outcome::Failed(format!("cannot run {}: {e}", exe.display())),
-                    }
+                    run_trial(exe, row, &dir)
                 };
                 if let Ok(mut all) = outcomes.lock() {
                     all[i] = Some(outcome);

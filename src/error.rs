@@ -90,6 +90,10 @@ pub enum Error {
     #[error("gait model: {0}")]
     Model(String),
 
+    /// The run was stopped by Ctrl-C or a termination signal; nothing was written.
+    #[error("interrupted: stopped before the report was complete; nothing was written and an earlier report in the output folder is untouched")]
+    Interrupted,
+
     /// A stage that a later issue implements.
     #[error("`{0}` is not implemented yet in this version of srs-track")]
     NotImplemented(&'static str),
@@ -103,7 +107,8 @@ fn line_prefix(line: Option<usize>) -> String {
 }
 
 impl Error {
-    /// The process exit status for this error: 2 for bad input, 1 for failed analysis.
+    /// The process exit status for this error: 2 for bad input, 1 for failed analysis,
+    /// 130 for a run stopped by Ctrl-C or SIGTERM.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Config { .. }
@@ -114,6 +119,7 @@ impl Error {
             | Error::Write { .. }
             | Error::NotImplemented(_) => 2,
             Error::Model(_) | Error::Calibration(_) | Error::Tracking(_) | Error::Batch(_) => 1,
+            Error::Interrupted => i32::from(crate::interrupt::EXIT_CODE),
         }
     }
 }

@@ -7,10 +7,11 @@
 //! video ──► calibration ──► tracking ──► motion ──► contacts ──► report
 //! ```
 //!
-//! This version implements the gait model ([`model`]): forward kinematics of the
-//! constant-curvature sections, the sidewinding and helical-rolling targets, inverse
-//! kinematics by optimisation, and predicted ground contacts, with its report
-//! ([`report::model`]). The video stages follow in later versions.
+//! [`calibration`] finds the floor's blocks and the camera, [`track`] follows the bands
+//! and fits the robot's body to them frame by frame, [`trial`] turns the tracks into
+//! motion and contacts, [`model`] is the paper's gait model (kinematics, IK, predicted
+//! contacts), [`synth`] renders trials with exact ground truth, [`batch`] runs many
+//! trials, and [`report`] writes every output whole or not at all.
 //!
 //! # Conventions
 //!
@@ -27,6 +28,7 @@ pub mod calibration;
 pub mod camera;
 pub mod config;
 pub mod error;
+pub mod interrupt;
 pub mod model;
 pub mod report;
 pub mod synth;

@@ -290,6 +290,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
+    srs_track::interrupt::install();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -408,6 +409,8 @@ fn run_batch(
     bar.set_length(rows.len() as u64);
     let outcomes = batch::run(&exe, &rows, &out, jobs, force, &|| bar.inc(1));
     bar.finish_and_clear();
+    // Stopped: finished trials' folders are whole, the rest keep their old reports.
+    srs_track::interrupt::check()?;
     // The status of every row, good and bad.
     let mut lines: Vec<(usize, String, String)> = Vec::new();
     let mut failed = bad.len();
@@ -588,6 +591,7 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
     let mut inputs: Vec<&Path> = vec![video, calib];
     inputs.extend(args.robot.as_deref());
     for input in inputs {
+        refuse_input_folder(input, &out)?;
         for name in report::track::TRACK_FILES {
             refuse_overwriting(input, &out.join(name))?;
         }
@@ -603,23 +607,10 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
         ),
         None => (None, None),
     };
-    // The output folder must be writable before minutes are spent on the video.
-    let created = !out.exists();
-    report::create_out_dir(&out)?;
-    let probe = out.join(format!(".srs-track-probe-{}", std::process::id()));
-    std::fs::write(&probe, b"").map_err(|e| report::write_error(&out, e))?;
-    let _ = std::fs::remove_file(&probe);
-    // Everything is written into a staging folder inside `out` and moved into place
-    // only when the whole report is there: a failure leaves the old report or none.
-    let staging = out.join(format!(".tmp-{}-report", std::process::id()));
-    report::create_out_dir(&staging)?;
-    let cleanup = |e: Error| {
-        let _ = std::fs::remove_dir_all(&staging);
-        if created {
-            let _ = std::fs::remove_dir(&out);
-        }
-        e
-    };
+    // The output folder must be replaceable before minutes are spent on the video;
+    // everything is staged beside it and swapped in whole (old report or none).
+    let report_dir = report::ReportDir::begin(&out, &report::track::TRACK_FILES)?;
+    let staging = report_dir.staging().to_path_buf();
     // The gait model runs beside the tracking.
     let geometry = robot.geometry();
     let prediction = gait.map(|g| {
@@ -656,6 +647,7 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
                 bar.set_length(info.container_frames);
             }
             bar.inc(1);
+            srs_track::interrupt::check()?;
             if args.overlay {
                 if overlay.is_none() {
                     overlay = Some(report::track::Overlay::create(
@@ -678,7 +670,7 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
             if let Some(o) = overlay {
                 o.abandon();
             }
-            return Err(cleanup(e));
+            return Err(e);
         }
     };
     let prediction = match prediction {
@@ -688,15 +680,13 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
                 if let Some(o) = overlay {
                     o.abandon();
                 }
-                return Err(cleanup(e));
+                return Err(e);
             }
             Err(_) => {
                 if let Some(o) = overlay {
                     o.abandon();
                 }
-                return Err(cleanup(Error::Model(
-                    "the gait model's thread failed".into(),
-                )));
+                return Err(Error::Model("the gait model's thread failed".into()));
             }
         },
         None => None,
@@ -716,8 +706,8 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
     let summary = report::track::summary(&trial, &context, args.fps.is_some());
     let written = report::track::write(&staging, &trial, &context, &summary)
         .and_then(|()| overlay.map_or(Ok(()), |o| o.finish()))
-        .and_then(|()| report::commit_dir(&staging, &out));
-    written.map_err(cleanup)?;
+        .and_then(|()| report_dir.commit());
+    written?;
     for w in &summary.warnings {
         eprintln!("warning: {w}");
     }
@@ -796,6 +786,7 @@ fn run_model(args: ModelArgs) -> Result<(), Error> {
             ..IkOptions::default()
         },
     };
+    let report_dir = report::ReportDir::begin(&out, &report::model::MODEL_FILES)?;
     let bar = progress_bar(args.quiet);
     let result = model::run_with_progress(geometry, &input, &options, &mut |done, total| {
         bar.set_length(total as u64);
@@ -803,7 +794,8 @@ fn run_model(args: ModelArgs) -> Result<(), Error> {
     });
     bar.finish_and_clear();
     let result = result?;
-    report::model::write(&result, &robot, &source, &out)?;
+    report::model::write(&result, &robot, &source, report_dir.staging())?;
+    report_dir.commit()?;
     print!("{}", report::model::stdout_table(&result));
     println!("wrote {}", out.display());
     Ok(())
@@ -816,9 +808,12 @@ fn run_calibrate(input: &Path, calib: &Path, out: Option<PathBuf>) -> Result<(),
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     let out = out.unwrap_or_else(|| Path::new("reports").join(stem));
-    for name in ["calibration.json", "detections.png", "rectified.png"] {
+    refuse_input_folder(input, &out)?;
+    refuse_input_folder(calib, &out)?;
+    for name in report::calibration::CALIBRATION_FILES {
         refuse_overwriting(input, &out.join(name))?;
     }
+    let report_dir = report::ReportDir::begin(&out, &report::calibration::CALIBRATION_FILES)?;
     let frame_index = layout.camera.as_ref().and_then(|c| c.frame).unwrap_or(0);
     let frame = video::read_frame(input, frame_index)?;
     let calibration = calibration::calibrate(&frame, &layout)?;
@@ -827,8 +822,9 @@ fn run_calibrate(input: &Path, calib: &Path, out: Option<PathBuf>) -> Result<(),
         &layout,
         &frame,
         &input.display().to_string(),
-        &out,
+        report_dir.staging(),
     )?;
+    report_dir.commit()?;
     println!(
         "{} blocks ({} corners), reprojection RMS {:.3} px{}",
         calibration.blocks,
@@ -846,6 +842,28 @@ fn run_calibrate(input: &Path, calib: &Path, out: Option<PathBuf>) -> Result<(),
         println!("note: {w}");
     }
     println!("wrote {}", out.display());
+    Ok(())
+}
+
+/// Refuses an output folder that is an input file or the folder an input lives in: a
+/// report folder is replaced whole.
+fn refuse_input_folder(input: &Path, out: &Path) -> Result<(), Error> {
+    let Ok(out) = out.canonicalize() else {
+        return Ok(());
+    };
+    let Ok(input) = input.canonicalize() else {
+        return Ok(());
+    };
+    if input == out || input.parent() == Some(out.as_path()) {
+        return Err(Error::InvalidArgument {
+            flag: "--out".into(),
+            message: format!(
+                "{} holds the input {}; a report folder is replaced whole, so choose a folder of its own",
+                out.display(),
+                input.display()
+            ),
+        });
+    }
     Ok(())
 }
 

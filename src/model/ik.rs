@@ -285,7 +285,8 @@ pub fn solve_multistart(
     })
 }
 
-/// Solves every instant of one period (`targets[n]` at phase n/N).
+/// Solves every instant of one period (`targets[n]` at phase n/N). After a stop request
+/// ([`crate::interrupt`]) it returns the instants solved so far.
 pub fn solve_period(
     geometry: &RobotGeometry,
     xi: &[f64],
@@ -300,6 +301,10 @@ pub fn solve_period(
     let straight = vec![SectionJoints::default(); sections];
     let mut solutions: Vec<IkSolution> = Vec::with_capacity(steps);
     for (n, target) in targets.iter().enumerate() {
+        // A stop request ends the period early; callers check `interrupt`.
+        if crate::interrupt::requested() {
+            break;
+        }
         let mut starts = Vec::new();
         if let Some(prev) = solutions.last() {
             starts.push(prev.joints.clone());

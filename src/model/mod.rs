@@ -227,6 +227,7 @@ fn fit_gait(
     let solutions = ik::solve_period(geometry, xi, &targets, &options.ik, &mut |done| {
         progress(done, total)
     });
+    crate::interrupt::check()?;
     instants
         .into_iter()
         .zip(solutions)

@@ -57,7 +57,10 @@ pub(crate) fn encode_png(path: &Path, image: &Mat) -> Result<()> {
     write_atomic(path, |w| w.write_all(buf.as_slice()))
 }
 
-/// Writes the three files into `out`.
+/// Files `calibrate` writes into its folder.
+pub const CALIBRATION_FILES: [&str; 3] = ["calibration.json", "detections.png", "rectified.png"];
+
+/// Writes the calibration's files into `out`.
 pub fn write(
     calibration: &FloorCalibration,
     layout: &FloorLayout,

@@ -66,16 +66,194 @@ pub fn commit_temporary(tmp: &Path, path: &Path) -> Result<()> {
     })
 }
 
-/// Moves every file of the staging folder `staging` into `dir` (replacing files of
-/// the same name) and removes `staging`.
-pub fn commit_dir(staging: &Path, dir: &Path) -> Result<()> {
-    let entries = std::fs::read_dir(staging).map_err(|e| write_error(staging, e))?;
-    for entry in entries {
-        let entry = entry.map_err(|e| write_error(staging, e))?;
-        let target = dir.join(entry.file_name());
-        std::fs::rename(entry.path(), &target).map_err(|e| write_error(&target, e))?;
+/// A report folder replaced whole or not at all.
+///
+/// Everything is written into a hidden staging folder beside the report folder
+/// (`.NAME.tmp-PID`), and [`ReportDir::commit`] swaps it in with one atomic rename
+/// (Linux `renameat2(RENAME_EXCHANGE)` when the folder exists; two renames, with a
+/// moment of no folder at all, where the file system lacks it). A run that fails, is
+/// interrupted or killed before that rename leaves the old report untouched (or none);
+/// its staging folder is removed on drop or by the next run into the same folder.
+/// Files in the old folder that this command does not write (a calibration's pictures
+/// beside a tracking report, say) are carried into the new one as hard links.
+#[derive(Debug)]
+pub struct ReportDir {
+    dir: PathBuf,
+    staging: PathBuf,
+    own: Vec<String>,
+    committed: bool,
+}
+
+impl ReportDir {
+    /// Starts a report for `dir`, whose files named `own` this command writes.
+    /// Checks that `dir` can be replaced (not a file, no sub-folders, writable) before
+    /// any work is done.
+    pub fn begin(dir: &Path, own: &[&str]) -> Result<ReportDir> {
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .filter(|n| n != "." && n != "..")
+            .ok_or_else(|| Error::InvalidArgument {
+                flag: "--out".into(),
+                message: format!("{} does not name a folder; give one", dir.display()),
+            })?;
+        let parent = match dir.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        if dir.exists() {
+            if !dir.is_dir() {
+                return Err(Error::Write {
+                    path: dir.to_path_buf(),
+                    message: "is not a folder".into(),
+                });
+            }
+            let entries = std::fs::read_dir(dir).map_err(|e| write_error(dir, e))?;
+            for entry in entries.flatten() {
+                let is_dir = entry.file_type().map(|t| t.is_dir()).unwrap_or(false);
+                if is_dir {
+                    return Err(Error::InvalidArgument {
+                        flag: "--out".into(),
+                        message: format!(
+                            "{} holds folders ({:?}); a report folder is replaced whole, so give it a folder of its own",
+                            dir.display(),
+                            entry.file_name()
+                        ),
+                    });
+                }
+            }
+            // The old folder's entries move with the swap: it must be writable.
+            let probe = dir.join(format!(".srs-track-probe-{}", std::process::id()));
+            std::fs::write(&probe, b"").map_err(|e| write_error(dir, e))?;
+            let _ = std::fs::remove_file(&probe);
+        } else {
+            std::fs::create_dir_all(&parent).map_err(|e| write_error(&parent, e))?;
+        }
+        remove_stale_staging(&parent, &name);
+        let staging = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+        if staging.exists() {
+            let _ = std::fs::remove_dir_all(&staging);
+        }
+        std::fs::create_dir(&staging).map_err(|e| write_error(&staging, e))?;
+        Ok(ReportDir {
+            dir: dir.to_path_buf(),
+            staging,
+            own: own.iter().map(|s| s.to_string()).collect(),
+            committed: false,
+        })
     }
-    std::fs::remove_dir(staging).map_err(|e| write_error(staging, e))
+
+    /// The staging folder: write the report's files here.
+    pub fn staging(&self) -> &Path {
+        &self.staging
+    }
+
+    /// The report folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Puts the staged report in place of the old one, in one rename.
+    pub fn commit(mut self) -> Result<()> {
+        crate::interrupt::check()?;
+        let staged = std::fs::read_dir(&self.staging).map_err(|e| write_error(&self.staging, e))?;
+        for entry in staged.flatten() {
+            // Whole on disk before it becomes visible.
+            if let Ok(f) = std::fs::File::open(entry.path()) {
+                f.sync_all().map_err(|e| write_error(&entry.path(), e))?;
+            }
+        }
+        if self.dir.exists() {
+            let old = std::fs::read_dir(&self.dir).map_err(|e| write_error(&self.dir, e))?;
+            for entry in old.flatten() {
+                let file_name = entry.file_name();
+                let name = file_name.to_string_lossy();
+                let ours = self.own.iter().any(|o| *o == name)
+                    || name.starts_with(".tmp-")
+                    || name.starts_with(".srs-track-probe-");
+                let target = self.staging.join(&file_name);
+                if ours || target.exists() {
+                    continue;
+                }
+                std::fs::hard_link(entry.path(), &target)
+                    .map_err(|e| write_error(&entry.path(), e))?;
+            }
+            crate::interrupt::check()?;
+            swap_dirs(&self.staging, &self.dir)?;
+            // `staging` now holds the old report.
+            let _ = std::fs::remove_dir_all(&self.staging);
+        } else {
+            crate::interrupt::check()?;
+            std::fs::rename(&self.staging, &self.dir).map_err(|e| write_error(&self.dir, e))?;
+        }
+        self.committed = true;
+        if let Some(parent) = self.dir.parent() {
+            let parent = if parent.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                parent
+            };
+            if let Ok(d) = std::fs::File::open(parent) {
+                let _ = d.sync_all();
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Drop for ReportDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
+/// Exchanges two folders' names in one step where the system can.
+fn swap_dirs(a: &Path, b: &Path) -> Result<()> {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        use nix::fcntl::{renameat2, RenameFlags, AT_FDCWD};
+        if renameat2(AT_FDCWD, a, AT_FDCWD, b, RenameFlags::RENAME_EXCHANGE).is_ok() {
+            return Ok(());
+        }
+    }
+    // Two renames: between them there is no report at `b`, never a torn one.
+    let mut aside = a.as_os_str().to_owned();
+    aside.push(".old");
+    let aside = PathBuf::from(aside);
+    std::fs::rename(b, &aside).map_err(|e| write_error(b, e))?;
+    if let Err(e) = std::fs::rename(a, b) {
+        let _ = std::fs::rename(&aside, b);
+        return Err(write_error(b, e));
+    }
+    std::fs::rename(&aside, a).map_err(|e| write_error(a, e))
+}
+
+/// Removes staging folders `.NAME.tmp-PID[.old]` in `parent` left by runs that were
+/// killed (their process is gone).
+fn remove_stale_staging(parent: &Path, name: &str) {
+    let prefix = format!(".{name}.tmp-");
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name().to_string_lossy().into_owned();
+        let Some(rest) = file_name.strip_prefix(&prefix) else {
+            continue;
+        };
+        let pid = rest.trim_end_matches(".old");
+        let Ok(pid) = pid.parse::<u32>() else {
+            continue;
+        };
+        // Only where /proc tells which processes live (Linux).
+        let gone = pid != std::process::id()
+            && Path::new("/proc/self").exists()
+            && !Path::new(&format!("/proc/{pid}")).exists();
+        if gone {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
 }
 
 /// An output error for `path`.
