@@ -63,6 +63,11 @@ impl Rgb {
         let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).ok();
         Some(Rgb([byte(0)?, byte(2)?, byte(4)?]))
     }
+
+    /// `#rrggbb`.
+    pub fn hex(&self) -> String {
+        format!("#{:02x}{:02x}{:02x}", self.0[0], self.0[1], self.0[2])
+    }
 }
 
 /// `robot.toml`: the robot's dimensions and its skin bands.
@@ -271,11 +276,49 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Re
         let message = e.message().trim().to_string();
         Error::Config {
             path: path.to_path_buf(),
-            field: field_from_message(&message).unwrap_or_else(|| "(file)".into()),
+            field: field_from_message(&message)
+                .or_else(|| e.span().and_then(|span| field_at_offset(text, span.start)))
+                .unwrap_or_else(|| "(file)".into()),
             line,
             message,
         }
     })
+}
+
+/// The dotted path of the field whose key or value spans byte `offset` of `text`
+/// (`blocks.size`, `block[2].center`): names the field of a wrong-typed value.
+fn field_at_offset(text: &str, offset: usize) -> Option<String> {
+    fn walk(table: &dyn toml_edit::TableLike, prefix: &str, offset: usize) -> Option<String> {
+        for (key, item) in table.iter() {
+            let path = if prefix.is_empty() {
+                key.to_string()
+            } else {
+                format!("{prefix}.{key}")
+            };
+            let covers = |span: Option<std::ops::Range<usize>>| {
+                span.is_some_and(|s| s.start <= offset && offset < s.end.max(s.start + 1))
+            };
+            if let Some(t) = item.as_table_like() {
+                if let Some(found) = walk(t, &path, offset) {
+                    return Some(found);
+                }
+            }
+            if let Some(tables) = item.as_array_of_tables() {
+                for (i, t) in tables.iter().enumerate() {
+                    if let Some(found) = walk(t, &format!("{path}[{i}]"), offset) {
+                        return Some(found);
+                    }
+                }
+            }
+            let key_span = table.key(key).and_then(|k| k.span());
+            if covers(item.span()) || covers(key_span) {
+                return Some(path);
+            }
+        }
+        None
+    }
+    let doc = toml_edit::ImDocument::parse(text).ok()?;
+    walk(doc.as_table(), "", offset)
 }
 
 /// Best guess at the field a serde message is about: "missing field `radius`".

@@ -545,6 +545,17 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
         })?;
     let layout = FloorLayout::load(calib)?;
     let (robot, _) = load_robot(args.robot.as_deref())?;
+    if let Some((field, message)) = srs_track::track::colour_clash(&robot, &layout) {
+        let path = args
+            .robot
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(BUILTIN_ROBOT_PATH));
+        let text = match &args.robot {
+            Some(p) => std::fs::read_to_string(p).unwrap_or_default(),
+            None => srs_track::config::BUILTIN_ROBOT_TOML.to_string(),
+        };
+        return Err(srs_track::config::field_error(&text, &path, field, message));
+    }
     for (flag, value) in [
         ("--fps", args.fps),
         ("--start", args.start),

@@ -87,6 +87,9 @@ pub struct Trial {
 /// Window of the Savitzky–Golay velocity filter (s).
 pub const VELOCITY_WINDOW_S: f64 = 0.5;
 
+/// The fewest frames the main job analyses: the smoothed velocity needs three.
+pub const MIN_FRAMES: usize = 3;
+
 impl Trial {
     /// Share of band positions that were detected (not interpolated, not missing).
     pub fn detected_fraction(&self) -> f64 {
@@ -191,10 +194,17 @@ pub fn run(
             info.decoded, info.container_frames
         ));
     }
-    if frames.is_empty() {
+    if frames.len() < MIN_FRAMES {
         return Err(Error::Video {
             path: video_path.to_path_buf(),
-            message: "no frames to analyse (check --start/--end)".into(),
+            message: format!(
+                "{} to analyse; a velocity needs at least {MIN_FRAMES} (and whole gait cycles): check the clip and --start/--end",
+                match frames.len() {
+                    0 => "no frames".to_string(),
+                    1 => "only 1 frame".to_string(),
+                    n => format!("only {n} frames"),
+                }
+            ),
         });
     }
     let tracked = frames.iter().filter(|f| f.centroid.is_some()).count();
@@ -207,7 +217,7 @@ pub fn run(
     }
     if tracked < frames.len() {
         warnings.push(format!(
-            "the body was not found in {} of {} frames (left out of tracks.csv; the centroid is interpolated across them)",
+            "the body was not found in {} of {} frames (left out of tracks.csv; short gaps are bridged, gait cycles through longer ones are left out of the velocity)",
             frames.len() - tracked,
             frames.len()
         ));
@@ -215,7 +225,7 @@ pub fn run(
     let gaps = band_gaps(&frames);
     if gaps > 0 {
         warnings.push(format!(
-            "{gaps} band gaps longer than {} frames (left out of tracks.csv)",
+            "{gaps} band gaps not bridged (longer than {} frames, or at an end of the clip; left out of tracks.csv)",
             track::MAX_BRIDGE_FRAMES
         ));
     }
@@ -268,8 +278,12 @@ pub fn run(
             estimated.map(|f| (f, FrequencySource::Estimated))
         }
     };
+    let tracked_frames: Vec<bool> = centroids.iter().map(Option::is_some).collect();
+    let covered = motion::covered_frames(&tracked_frames, crate::track::MAX_BRIDGE_FRAMES);
+    let mut whole_cycles = 0;
     let velocity = frequency.and_then(|(f, _)| {
-        let (v, std, cycles) = motion::cycle_velocity(&filled, fps, f)?;
+        let (v, std, cycles, whole) = motion::cycle_velocity_covered(&filled, &covered, fps, f)?;
+        whole_cycles = whole;
         Some(CycleVelocity {
             vx: v.x,
             vy: v.y,
@@ -278,8 +292,20 @@ pub fn run(
             cycles,
         })
     });
-    if frequency.is_some() && velocity.is_none() {
-        warnings.push("the clip is shorter than one gait cycle: no cycle velocity".into());
+    match (&frequency, &velocity) {
+        (Some((f, _)), None) => {
+            let whole = ((frames.len().saturating_sub(1)) as f64 / fps * f + 1e-9).floor();
+            warnings.push(if whole < 1.0 {
+                "the clip is shorter than one gait cycle: no cycle velocity".into()
+            } else {
+                "the body was lost in every gait cycle of the clip: no cycle velocity".into()
+            });
+        }
+        (Some(_), Some(v)) if v.cycles < whole_cycles => warnings.push(format!(
+            "{} of the clip's {whole_cycles} gait cycles left out of the velocity: the body was lost in them",
+            whole_cycles - v.cycles
+        )),
+        _ => {}
     }
     let first = centroids.iter().flatten().next();
     let last = centroids.iter().flatten().last();

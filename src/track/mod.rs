@@ -11,7 +11,7 @@ use nalgebra::{Point2, Point3, Vector3};
 
 use crate::calibration::FloorCalibration;
 use crate::camera::Camera;
-use crate::config::{Rgb, RobotSpec};
+use crate::config::{FloorLayout, Rgb, RobotSpec};
 use crate::error::{Error, Result};
 use crate::model::kinematics::SectionJoints;
 use crate::model::predict::{self, BodySamples};
@@ -143,6 +143,53 @@ pub fn band_colours(robot: &RobotSpec) -> (Rgb, Option<Rgb>) {
         parse(&robot.markers.color),
         robot.markers.first_color.as_deref().map(parse),
     )
+}
+
+/// The smallest frame side the tracker works on (px).
+pub const MIN_FRAME_SIDE: u32 = 64;
+/// The largest frame side the tracker works on (px): 4K UHD and DCI 4K. Its pixel
+/// thresholds (outlier and restart limits, blob gaps) hold up to that size.
+pub const MAX_FRAME_SIDE: u32 = 4096;
+
+/// Refuses frames too small to hold a robot or larger than the tracker handles.
+pub fn check_frame_size(width: u32, height: u32) -> std::result::Result<(), String> {
+    if width < MIN_FRAME_SIDE || height < MIN_FRAME_SIDE {
+        return Err(format!(
+            "frames are {width}×{height} px, too small to track a robot in (at least {MIN_FRAME_SIDE}×{MIN_FRAME_SIDE})"
+        ));
+    }
+    if width > MAX_FRAME_SIDE || height > MAX_FRAME_SIDE {
+        return Err(format!(
+            "frames are {width}×{height} px; srs-track tracks up to {MAX_FRAME_SIDE} px a side: downscale the clip first, e.g. `ffmpeg -i IN -vf scale=iw/2:-2 OUT.mp4` (and scale floor.toml's [camera] focal_px and principal_point, if given)"
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses band colours the colour table would take the floor's colour blocks for:
+/// the tracker could not tell the bands from the blocks. Returns the offending
+/// `markers` field and a message.
+pub fn colour_clash(robot: &RobotSpec, layout: &FloorLayout) -> Option<(&'static str, String)> {
+    let block = layout.blocks.color.as_deref().and_then(Rgb::parse)?;
+    let (colour, first) = band_colours(robot);
+    let bgr = [block.0[2], block.0[1], block.0[0]];
+    for (field, band) in [
+        ("markers.color", Some(colour)),
+        ("markers.first_color", first),
+    ] {
+        let Some(band) = band else { continue };
+        if ColourTable::new(&[band]).class_bgr(&bgr) != colour::NONE {
+            return Some((
+                field,
+                format!(
+                    "{} is too close to the floor's block colour {}: bands and blocks could not be told apart; use a band colour unlike the blocks'",
+                    band.hex(),
+                    block.hex()
+                ),
+            ));
+        }
+    }
+    None
 }
 
 /// The calibrated camera with lengths in metres.
@@ -804,6 +851,15 @@ pub fn stream_frames(
                 info.decoded += 1;
                 info.width = frame.width;
                 info.height = frame.height;
+                if info.decoded == 1 {
+                    if let Err(message) = check_frame_size(frame.width, frame.height) {
+                        result = Err(Error::Video {
+                            path: path.to_path_buf(),
+                            message,
+                        });
+                        break;
+                    }
+                }
                 let t = index as f64 / info.fps;
                 if options.start_s.is_some_and(|s| t < s - 1e-9) {
                     continue;

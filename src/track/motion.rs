@@ -18,29 +18,55 @@ use nalgebra::{Point2, Vector2};
 /// A lag is a period only if `D` there is below this share of `D`'s mean.
 pub const PERIOD_DIP: f64 = 0.25;
 
-/// Mean velocity of `centroids` (sampled at `fps`) over the whole gait cycles at
-/// `freq_hz` from t = 0, and its spread across cycles: `(v, v_std, cycles)`.
+/// Mean velocity over the whole gait cycles of `centroids` (one per frame, from t = 0),
+/// their spread (sample standard deviation across cycles) and the number of cycles.
 pub fn cycle_velocity(
     centroids: &[Point2<f64>],
     fps: f64,
     freq_hz: f64,
 ) -> Option<(Vector2<f64>, Vector2<f64>, usize)> {
+    let all = vec![true; centroids.len()];
+    cycle_velocity_covered(centroids, &all, fps, freq_hz).map(|(v, s, n, _)| (v, s, n))
+}
+
+/// [`cycle_velocity`] over the cycles every frame of which is `covered` (the body
+/// tracked, or bridged across a short gap): a cycle through frames where the body was
+/// lost is left out. Returns the mean, the spread, the cycles used and the whole
+/// cycles in the clip.
+pub fn cycle_velocity_covered(
+    centroids: &[Point2<f64>],
+    covered: &[bool],
+    fps: f64,
+    freq_hz: f64,
+) -> Option<(Vector2<f64>, Vector2<f64>, usize, usize)> {
     let duration = (centroids.len().checked_sub(1)?) as f64 / fps;
-    let cycles = (duration * freq_hz + 1e-9).floor() as usize;
-    if cycles == 0 {
+    let whole = (duration * freq_hz + 1e-9).floor() as usize;
+    if whole == 0 || !(fps > 0.0 && freq_hz > 0.0) {
         return None;
     }
+    let n = centroids.len();
     let at = |t: f64| -> Point2<f64> {
         let x = t * fps;
-        let i = (x.floor() as usize).min(centroids.len() - 1);
-        let j = (i + 1).min(centroids.len() - 1);
+        let i = (x.floor() as usize).min(n - 1);
+        let j = (i + 1).min(n - 1);
         let f = x - i as f64;
         Point2::from(centroids[i].coords * (1.0 - f) + centroids[j].coords * f)
     };
     let period = 1.0 / freq_hz;
-    let per_cycle: Vec<Vector2<f64>> = (0..cycles)
-        .map(|c| (at((c + 1) as f64 * period) - at(c as f64 * period)) / period)
+    let seen = |t0: f64, t1: f64| {
+        let i0 = ((t0 * fps).floor() as usize).min(n - 1);
+        let i1 = ((t1 * fps).ceil() as usize).min(n - 1);
+        (i0..=i1).all(|i| covered.get(i).copied().unwrap_or(false))
+    };
+    let per_cycle: Vec<Vector2<f64>> = (0..whole)
+        .map(|c| (c as f64 * period, (c + 1) as f64 * period))
+        .filter(|&(t0, t1)| seen(t0, t1))
+        .map(|(t0, t1)| (at(t1) - at(t0)) / period)
         .collect();
+    let cycles = per_cycle.len();
+    if cycles == 0 {
+        return None;
+    }
     let mean = per_cycle.iter().fold(Vector2::zeros(), |a, v| a + v) / cycles as f64;
     let var = per_cycle.iter().fold(Vector2::zeros(), |a, v| {
         a + (v - mean).component_mul(&(v - mean))
@@ -50,7 +76,29 @@ pub fn cycle_velocity(
     } else {
         Vector2::zeros()
     };
-    Some((mean, std, cycles))
+    Some((mean, std, cycles, whole))
+}
+
+/// Frames whose centroid is known or bridged: tracked, or inside a gap of at most
+/// `max_gap` frames with tracked frames on both sides.
+pub fn covered_frames(tracked: &[bool], max_gap: usize) -> Vec<bool> {
+    let mut covered = tracked.to_vec();
+    let mut i = 0;
+    while i < tracked.len() {
+        if tracked[i] {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < tracked.len() && !tracked[i] {
+            i += 1;
+        }
+        let interior = start > 0 && i < tracked.len();
+        if interior && i - start <= max_gap {
+            covered[start..i].iter_mut().for_each(|c| *c = true);
+        }
+    }
+    covered
 }
 
 /// `values` with every `None` replaced by linear interpolation between its nearest
