@@ -163,6 +163,11 @@ impl FrameSource {
                 source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
             });
         }
+        if std::fs::metadata(path).map(|m| m.len()).unwrap_or(1) == 0 {
+            return Err(video_error(
+                "is empty (0 bytes); was the recording copied whole?".into(),
+            ));
+        }
         let name = path
             .to_str()
             .ok_or_else(|| video_error("the path is not valid UTF-8".into()))?;
@@ -173,7 +178,7 @@ impl FrameSource {
             .map_err(|e| video_error(e.to_string()))?
         {
             return Err(video_error(
-                "cannot be opened as a video; is it a video file FFmpeg reads?".into(),
+                "cannot be opened as a video: not a format FFmpeg reads, or damaged (an MP4 cut short loses its index and cannot be read at all; `ffprobe` on it tells more)".into(),
             ));
         }
         Ok(FrameSource {
