@@ -61,6 +61,16 @@ pub struct BadRow {
 /// Reads a manifest: its valid rows and its bad ones. Missing columns or an
 /// unreadable file are an error for the whole manifest.
 pub fn read_manifest(path: &Path) -> Result<(Vec<TrialRow>, Vec<BadRow>)> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_manifest(&bytes, path)
+}
+
+/// [`read_manifest`] of a manifest's bytes; `path` names it in errors and resolves
+/// its relative paths.
+pub fn parse_manifest(bytes: &[u8], path: &Path) -> Result<(Vec<TrialRow>, Vec<BadRow>)> {
     let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
     let table_error = |line: usize, message: String| Error::InputTable {
         path: path.to_path_buf(),
@@ -70,14 +80,7 @@ pub fn read_manifest(path: &Path) -> Result<(Vec<TrialRow>, Vec<BadRow>)> {
     let mut reader = csv::ReaderBuilder::new()
         .flexible(true)
         .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| match e.kind() {
-            csv::ErrorKind::Io(_) => Error::Read {
-                path: path.to_path_buf(),
-                source: std::io::Error::other(e.to_string()),
-            },
-            _ => table_error(1, e.to_string()),
-        })?;
+        .from_reader(bytes);
     let headers = reader
         .headers()
         .map_err(|e| table_error(1, e.to_string()))?

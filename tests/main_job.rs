@@ -243,3 +243,73 @@ fn a_truncated_video_gives_a_partial_report() -> TestResult {
     assert!((60..175).contains(&frames), "{frames} frames");
     Ok(())
 }
+
+#[test]
+fn an_output_folder_holding_an_input_is_refused() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let video = dir.path().join("video.mp4");
+    std::fs::copy(sample("video.mp4"), &video)?;
+    let before = std::fs::read(&video)?;
+    for overlay in [false, true] {
+        let mut cmd = srs_track();
+        cmd.arg(&video)
+            .args(["--calib", &sample("floor.toml"), "--quiet"])
+            .arg("--out")
+            .arg(dir.path());
+        if overlay {
+            cmd.arg("--overlay");
+        }
+        let (code, stderr) = failure(&mut cmd);
+        assert_one_error_line(&stderr);
+        assert_eq!(code, 2, "{stderr}");
+        assert!(stderr.contains("holds the input"), "{stderr}");
+    }
+    assert_eq!(std::fs::read(&video)?, before);
+    assert_eq!(listing(dir.path()), vec!["video.mp4".to_string()]);
+    Ok(())
+}
+
+#[test]
+fn the_calibration_pictures_beside_a_report_survive_its_replacement() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("trial");
+    let status = srs_track()
+        .args([
+            "calibrate",
+            &sample("video.mp4"),
+            "--calib",
+            &sample("floor.toml"),
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()?;
+    assert!(status.status.success());
+    let calibration = std::fs::read(out.join("calibration.json"))?;
+    for _ in 0..2 {
+        let output = srs_track()
+            .args([&sample("video.mp4"), "--calib", &sample("floor.toml")])
+            .args(["--freq", "0.5", "--end", "1", "--quiet"])
+            .arg("--out")
+            .arg(&out)
+            .output()?;
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    assert_eq!(std::fs::read(out.join("calibration.json"))?, calibration);
+    let names = listing(&out);
+    for name in [
+        "detections.png",
+        "rectified.png",
+        "summary.json",
+        "tracks.csv",
+    ] {
+        assert!(names.contains(&name.to_string()), "{names:?}");
+    }
+    // Nothing hidden is left beside or inside it.
+    assert!(!names.iter().any(|n| n.starts_with('.')), "{names:?}");
+    assert_eq!(listing(dir.path()), vec!["trial".to_string()]);
+    Ok(())
+}
