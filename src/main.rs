@@ -895,18 +895,22 @@ fn refuse_overwriting(input: &Path, output: &Path) -> Result<(), Error> {
     Ok(())
 }
 
+/// Files `synth` writes into its folder.
+const SYNTH_FILES: [&str; 7] = [
+    "robot.toml",
+    "floor.toml",
+    "truth.csv",
+    "truth_contacts.csv",
+    "truth.json",
+    "video.mp4",
+    "video.mkv",
+];
+
 fn run_synth(args: SynthArgs) -> Result<(), Error> {
     let (robot, _) = load_robot(args.robot.as_deref())?;
     if let Some(input) = &args.robot {
-        for name in [
-            "robot.toml",
-            "floor.toml",
-            "truth.csv",
-            "truth_contacts.csv",
-            "truth.json",
-            "video.mp4",
-            "video.mkv",
-        ] {
+        refuse_input_folder(input, &args.out)?;
+        for name in SYNTH_FILES {
             refuse_overwriting(input, &args.out.join(name))?;
         }
     }
@@ -939,12 +943,19 @@ fn run_synth(args: SynthArgs) -> Result<(), Error> {
     options.validate()?;
     let bar = progress_bar(args.quiet);
     bar.set_message("synth");
-    let truth = synth::run(&robot, &options, &args.out, &mut |done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    });
+    let report_dir = report::ReportDir::begin(&args.out, &SYNTH_FILES)?;
+    let truth = synth::run(
+        &robot,
+        &options,
+        report_dir.staging(),
+        &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+    );
     bar.finish_and_clear();
     let truth = truth?;
+    report_dir.commit()?;
     println!(
         "{} at {} Hz: {} frames, true vx {:.2} vy {:.2} {u}/s (speed {:.2} {u}/s over {} cycles), contact mode {}",
         truth.gait,

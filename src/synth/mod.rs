@@ -491,6 +491,7 @@ pub fn run(
         )?;
         for (k, body) in bodies.iter().enumerate() {
             progress(k, frames_n);
+            crate::interrupt::check()?;
             let poses = blur_poses(geometry, &trajectory, body, options);
             let bgr = renderer.render(&poses, k as u64);
             sink.write(&Frame {
