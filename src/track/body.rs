@@ -375,7 +375,14 @@ impl BodyModel {
         let (a, b) = self.paint[i];
         let radius = self.geometry.radius;
         let eye = self.camera.centre();
-        let mut parts: Vec<(f64, Vector3<f64>, Matrix3<f64>)> = Vec::with_capacity(2);
+        // At most three parts (the ring and two caps), on the stack: this runs for
+        // every band in every residual evaluation.
+        let mut store = [(0.0, Vector3::zeros(), Matrix3::zeros()); 3];
+        let mut count = 0;
+        let mut push = |part: (f64, Vector3<f64>, Matrix3<f64>)| {
+            store[count] = part;
+            count += 1;
+        };
         let frame = pose.frame_at_arc_length((a + b) / 2.0);
         let c = (frame * Point3::origin()).coords;
         let t = frame.rotation * Vector3::z();
@@ -392,7 +399,7 @@ impl BodyModel {
             let cov = t * t.transpose() * (len * len / 12.0)
                 + nv * nv.transpose() * (r2 * (2.0 / 3.0 - std::f64::consts::PI.powi(2) / 16.0))
                 + bv * bv.transpose() * (r2 / 3.0);
-            parts.push((
+            push((
                 2.0 * radius * len * sin / dist2,
                 c + nv * (std::f64::consts::FRAC_PI_4 * radius),
                 cov,
@@ -411,13 +418,14 @@ impl BodyModel {
             let facing = n.dot(&view) / dist2.sqrt();
             if facing > 0.0 {
                 let cov = (Matrix3::identity() - n * n.transpose()) * (radius * radius / 4.0);
-                parts.push((
+                push((
                     std::f64::consts::PI * radius * radius * facing / dist2,
                     centre,
                     cov,
                 ));
             }
         }
+        let parts = &store[..count];
         let total: f64 = parts.iter().map(|p| p.0).sum();
         if total <= 0.0 {
             return None;
@@ -505,9 +513,8 @@ impl BodyModel {
     }
 
     /// Lowest skin height at each floor-constraint sample.
-    fn lowest_heights(&self, pose: &RobotPose) -> impl Iterator<Item = f64> + '_ {
+    fn lowest_heights<'a>(&'a self, pose: &'a RobotPose) -> impl Iterator<Item = f64> + 'a {
         let radius = self.geometry.radius;
-        let pose = pose.clone();
         self.floor_s.iter().map(move |&s| {
             let f = pose.frame_at_arc_length(s);
             let tz = (f.rotation * Vector3::z()).z.clamp(-1.0, 1.0);

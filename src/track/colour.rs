@@ -170,24 +170,31 @@ pub fn find_candidates_in(
         }
         None => (0, 0, w, h),
     };
-    let mut class = vec![NONE; w * h];
+    // Class and label arrays of the region only (half-size pixels x0..x1, y0..y1).
+    let (rw, rh) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
+    let mut class = vec![NONE; rw * rh];
     for y in y0..y1 {
-        for x in x0..x1 {
-            let mut sum = [0u32; 3];
-            for (dy, dx) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-                let p = ((2 * y + dy) * fw + 2 * x + dx) * 3;
-                for (total, &byte) in sum.iter_mut().zip(&frame.bgr[p..p + 3]) {
-                    *total += byte as u32;
-                }
-            }
-            let mean = sum.map(|s| (s / 4) as u8);
-            class[y * w + x] = table.class_bgr(&mean);
+        // The two full-resolution rows of half-size row y, from pixel 2·x0 to 2·x1.
+        let row = |r: usize| &frame.bgr[(r * fw + 2 * x0) * 3..(r * fw + 2 * x1) * 3];
+        let (top, bottom) = (row(2 * y), row(2 * y + 1));
+        let out = &mut class[(y - y0) * rw..(y - y0 + 1) * rw];
+        for ((a, b), cell) in top
+            .chunks_exact(6)
+            .zip(bottom.chunks_exact(6))
+            .zip(out.iter_mut())
+        {
+            let (a, b) = (<&[u8; 6]>::try_from(a), <&[u8; 6]>::try_from(b));
+            let (Ok(a), Ok(b)) = (a, b) else { continue };
+            let mean = |c: usize| {
+                ((a[c] as u32 + a[c + 3] as u32 + b[c] as u32 + b[c + 3] as u32) / 4) as u8
+            };
+            *cell = table.class_bgr(&[mean(0), mean(1), mean(2)]);
         }
     }
-    let mut label = vec![u32::MAX; w * h];
+    let mut label = vec![u32::MAX; rw * rh];
     let mut found = Vec::new();
     let mut stack = Vec::new();
-    for start in (y0..y1).flat_map(|y| (x0..x1).map(move |x| y * w + x)) {
+    for start in 0..rw * rh {
         if class[start] == NONE || label[start] != u32::MAX {
             continue;
         }
@@ -197,17 +204,17 @@ pub fn find_candidates_in(
         stack.push(start);
         let (mut n, mut su, mut sv) = (0usize, 0.0, 0.0);
         while let Some(p) = stack.pop() {
-            let (x, y) = ((p % w) as i64, (p / w) as i64);
+            let (lx, ly) = ((p % rw) as i64, (p / rw) as i64);
             n += 1;
-            su += x as f64;
-            sv += y as f64;
+            su += (lx + x0 as i64) as f64;
+            sv += (ly + y0 as i64) as f64;
             for dy in -2..=2i64 {
                 for dx in -2..=2i64 {
-                    let (nx, ny) = (x + dx, y + dy);
-                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                    let (nx, ny) = (lx + dx, ly + dy);
+                    if nx < 0 || ny < 0 || nx >= rw as i64 || ny >= rh as i64 {
                         continue;
                     }
-                    let q = ny as usize * w + nx as usize;
+                    let q = ny as usize * rw + nx as usize;
                     if class[q] == k && label[q] == u32::MAX {
                         label[q] = id;
                         stack.push(q);
