@@ -170,22 +170,8 @@ pub enum FocalSource {
 /// The focal length in pixels implied by `image_from_floor` with square pixels and the
 /// principal point `c`; `None` when the view is too close to frontal to tell.
 pub fn estimate_focal(image_from_floor: &Matrix3<f64>, c: Point2<f64>) -> Option<f64> {
-    // Pixels relative to the principal point, in units of its distance from the
-    // image's corner edge (about half the frame), so that the test of perspective
-    // below does not depend on the resolution.
-    let scale = c.x.abs().max(c.y.abs()).max(1.0);
-    let normalise = Matrix3::new(
-        1.0 / scale,
-        0.0,
-        -c.x / scale,
-        0.0,
-        1.0 / scale,
-        -c.y / scale,
-        0.0,
-        0.0,
-        1.0,
-    );
-    let h = normalise * image_from_floor;
+    let shift = Matrix3::new(1.0, 0.0, -c.x, 0.0, 1.0, -c.y, 0.0, 0.0, 1.0);
+    let h = shift * image_from_floor;
     let h = h / h.norm();
     let (h1, h2) = (h.column(0), h.column(1));
     // With ω = diag(1/f², 1/f², 1): h1ᵀωh2 = 0 and h1ᵀωh1 = h2ᵀωh2, each a·(1/f²) + b = 0.
@@ -200,12 +186,15 @@ pub fn estimate_focal(image_from_floor: &Matrix3<f64>, c: Point2<f64>) -> Option
         .iter()
         .fold((0.0, 0.0), |(n, d), (a, b)| (n - a * b, d + a * a));
     let perspective = (h1.z * h1.z + h2.z * h2.z).sqrt() / (h1.xy().norm() + h2.xy().norm());
-    // 0.064 of a half frame: 1e-4 px⁻¹ at 1280 px wide (about 10° of tilt).
-    if den <= 0.0 || perspective < 0.064 {
+    // The perspective in units of the principal point's distance from the frame's
+    // edge (about half the frame), so the test does not depend on the resolution:
+    // 0.064, i.e. 1e-4 px⁻¹ at 1280 px wide (about 10° of tilt).
+    let half_frame = c.x.abs().max(c.y.abs()).max(1.0);
+    if den <= 0.0 || perspective * half_frame < 0.064 {
         return None;
     }
     let inv_f2 = num / den;
-    (inv_f2 > 0.0).then(|| scale / inv_f2.sqrt())
+    (inv_f2 > 0.0).then(|| 1.0 / inv_f2.sqrt())
 }
 
 /// The camera of a homography: `H ∝ K·[r1 r2 t]` (floor units in `t`); the sign of
