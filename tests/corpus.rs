@@ -89,6 +89,24 @@ fn ffmpeg(args: &[&str]) -> TestResult {
     Ok(())
 }
 
+/// Six frames of the sample as an MJPEG AVI at `path`; returns its bytes.
+fn mjpeg_avi(path: &Path) -> Result<Vec<u8>, Box<dyn std::error::Error>> {
+    let sample = sample("video.mp4");
+    let target = path.display().to_string();
+    ffmpeg(&[
+        "-i",
+        &sample,
+        "-frames:v",
+        "6",
+        "-c:v",
+        "mjpeg",
+        "-q:v",
+        "10",
+        &target,
+    ])?;
+    Ok(std::fs::read(path)?)
+}
+
 /// Patches a little-endian u32 at `offset` after the first `tag` in `bytes`.
 fn patch_u32(bytes: &mut [u8], tag: &[u8], offset: usize, value: u32) {
     let at = bytes
@@ -145,19 +163,7 @@ fn bad_videos_get_their_exit_code_and_message() -> TestResult {
         &path("8k.mp4"),
     ])?;
     // An AVI whose header says 1 000 000 frames per second.
-    ffmpeg(&[
-        "-i",
-        &sample("video.mp4"),
-        "-frames:v",
-        "6",
-        "-c:v",
-        "mjpeg",
-        "-q:v",
-        "10",
-        &path("fps-ok.avi"),
-    ])?;
-    let avi = std::fs::read(path("fps-ok.avi"))?;
-    let mut absurd = avi.clone();
+    let mut absurd = mjpeg_avi(&dir.path().join("fps-ok.avi"))?;
     patch_u32(&mut absurd, b"strh", 28, 1); // dwScale
     patch_u32(&mut absurd, b"strh", 32, 1_000_000); // dwRate
     patch_u32(&mut absurd, b"avih", 8, 1); // µs per frame
@@ -198,18 +204,7 @@ fn a_zero_frame_rate_in_the_container_is_read_as_ffmpeg_guesses() -> TestResult 
     // and where it came from, so a reader can see it; `--fps` sets the real one.
     let dir = tempfile::tempdir()?;
     let avi = dir.path().join("fps-zero.avi");
-    ffmpeg(&[
-        "-i",
-        &sample("video.mp4"),
-        "-frames:v",
-        "6",
-        "-c:v",
-        "mjpeg",
-        "-q:v",
-        "10",
-        &avi.display().to_string(),
-    ])?;
-    let mut bytes = std::fs::read(&avi)?;
+    let mut bytes = mjpeg_avi(&avi)?;
     patch_u32(&mut bytes, b"strh", 32, 0); // dwRate
     patch_u32(&mut bytes, b"avih", 8, 0); // µs per frame
     std::fs::write(&avi, bytes)?;
