@@ -246,6 +246,28 @@ pub fn main_job_args(row: &TrialRow, dir: &Path) -> Vec<std::ffi::OsString> {
     args
 }
 
+/// Stops a trial: SIGTERM (it removes its staging folder and exits), SIGKILL if it
+/// has not ended within five seconds.
+fn stop(child: &mut std::process::Child) {
+    #[cfg(unix)]
+    {
+        use nix::sys::signal::{kill, Signal};
+        use nix::unistd::Pid;
+        if let Ok(pid) = i32::try_from(child.id()) {
+            let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
+        }
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
+        while std::time::Instant::now() < deadline {
+            if matches!(child.try_wait(), Ok(Some(_))) {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
 /// Runs one trial as a child process; a stop request ([`crate::interrupt`]) kills it
 /// (its report folder keeps the old report or none).
 fn run_trial(exe: &Path, row: &TrialRow, dir: &Path) -> Outcome {
@@ -275,12 +297,14 @@ fn run_trial(exe: &Path, row: &TrialRow, dir: &Path) -> Outcome {
         match child.try_wait() {
             Ok(Some(status)) => break Ok(status),
             Ok(None) if crate::interrupt::requested() => {
-                let _ = child.kill();
-                let _ = child.wait();
+                stop(&mut child);
                 return Outcome::Failed("interrupted".into());
             }
             Ok(None) => std::thread::sleep(std::time::Duration::from_millis(20)),
-            Err(e) => break Err(e),
+            Err(e) => {
+                stop(&mut child);
+                break Err(e);
+            }
         }
     };
     let stderr = reader.and_then(|r| r.join().ok()).unwrap_or_default();

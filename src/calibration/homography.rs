@@ -168,8 +168,13 @@ pub enum FocalSource {
 }
 
 /// The focal length in pixels implied by `image_from_floor` with square pixels and the
-/// principal point `c`; `None` when the view is too close to frontal to tell.
-pub fn estimate_focal(image_from_floor: &Matrix3<f64>, c: Point2<f64>) -> Option<f64> {
+/// principal point `c`, in a frame of `size` (px); `None` when the view is too close
+/// to frontal to tell.
+pub fn estimate_focal(
+    image_from_floor: &Matrix3<f64>,
+    c: Point2<f64>,
+    size: (u32, u32),
+) -> Option<f64> {
     let shift = Matrix3::new(1.0, 0.0, -c.x, 0.0, 1.0, -c.y, 0.0, 0.0, 1.0);
     let h = shift * image_from_floor;
     let h = h / h.norm();
@@ -186,10 +191,10 @@ pub fn estimate_focal(image_from_floor: &Matrix3<f64>, c: Point2<f64>) -> Option
         .iter()
         .fold((0.0, 0.0), |(n, d), (a, b)| (n - a * b, d + a * a));
     let perspective = (h1.z * h1.z + h2.z * h2.z).sqrt() / (h1.xy().norm() + h2.xy().norm());
-    // The perspective in units of the principal point's distance from the frame's
-    // edge (about half the frame), so the test does not depend on the resolution:
-    // 0.064, i.e. 1e-4 px⁻¹ at 1280 px wide (about 10° of tilt).
-    let half_frame = c.x.abs().max(c.y.abs()).max(1.0);
+    // The perspective in units of half the frame's larger side, so the test does not
+    // depend on the resolution: 0.064, i.e. 1e-4 px⁻¹ at 1280 px wide (about 10° of
+    // tilt).
+    let half_frame = (f64::from(size.0.max(size.1)) / 2.0).max(1.0);
     if den <= 0.0 || perspective * half_frame < 0.064 {
         return None;
     }
@@ -304,7 +309,8 @@ mod tests {
         let exact =
             camera_from_homography(&h, cam.k, [0.0; 5], (1280, 720), &src).expect("a camera");
         assert!((exact.height_above_floor() - cam.height_above_floor()).abs() < 1e-6);
-        let f = estimate_focal(&h, Point2::new(cam.k[(0, 2)], cam.k[(1, 2)])).expect("tilted view");
+        let f = estimate_focal(&h, Point2::new(cam.k[(0, 2)], cam.k[(1, 2)]), (1280, 720))
+            .expect("tilted view");
         assert!(
             (f - cam.k[(0, 0)]).abs() < 1e-6 * f,
             "focal {f} vs {}",

@@ -417,7 +417,7 @@ pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration
     let (k, source) = match k_given {
         Some(k) => (Some(k), FocalSource::Given),
         None => (
-            homography::estimate_focal(&h, principal)
+            homography::estimate_focal(&h, principal, (frame.width, frame.height))
                 .map(|f| Matrix3::new(f, 0.0, principal.x, 0.0, f, principal.y, 0.0, 0.0, 1.0)),
             FocalSource::Estimated,
         ),

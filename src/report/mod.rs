@@ -87,8 +87,16 @@ pub struct ReportDir {
 impl ReportDir {
     /// Starts a report for `dir`, whose files named `own` this command writes.
     /// Checks that `dir` can be replaced (not a file, no sub-folders, writable) before
-    /// any work is done.
+    /// any work is done. A `dir` that is a symbolic link is resolved: the report
+    /// replaces the folder it points to.
     pub fn begin(dir: &Path, own: &[&str]) -> Result<ReportDir> {
+        let linked = std::fs::symlink_metadata(dir).is_ok_and(|m| m.file_type().is_symlink());
+        let dir = if linked {
+            dir.canonicalize().map_err(|e| write_error(dir, e))?
+        } else {
+            dir.to_path_buf()
+        };
+        let dir = dir.as_path();
         let name = dir
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -101,6 +109,11 @@ impl ReportDir {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
+        if !dir.exists() {
+            // A run killed between the two renames of the fallback swap left the old
+            // report aside: put it back.
+            restore_aside(&parent, &name, dir);
+        }
         if dir.exists() {
             if !dir.is_dir() {
                 return Err(Error::Write {
@@ -111,16 +124,28 @@ impl ReportDir {
             let entries = std::fs::read_dir(dir).map_err(|e| write_error(dir, e))?;
             for entry in entries.flatten() {
                 let is_dir = entry.file_type().map(|t| t.is_dir()).unwrap_or(false);
-                if is_dir {
-                    return Err(Error::InvalidArgument {
-                        flag: "--out".into(),
-                        message: format!(
-                            "{} holds folders ({:?}); a report folder is replaced whole, so give it a folder of its own",
-                            dir.display(),
-                            entry.file_name()
-                        ),
-                    });
+                if !is_dir {
+                    continue;
                 }
+                // Staging folders of earlier versions (`.tmp-PID-report`) of killed runs.
+                let file_name = entry.file_name().to_string_lossy().into_owned();
+                if let Some(pid) = file_name
+                    .strip_prefix(".tmp-")
+                    .and_then(|r| r.strip_suffix("-report"))
+                    .and_then(|p| p.parse::<u32>().ok())
+                {
+                    if process_gone(pid) {
+                        let _ = std::fs::remove_dir_all(entry.path());
+                        continue;
+                    }
+                }
+                return Err(Error::InvalidArgument {
+                    flag: "--out".into(),
+                    message: format!(
+                        "{} holds folders ({file_name:?}); a report folder is replaced whole, so give it a folder of its own",
+                        dir.display(),
+                    ),
+                });
             }
             // The old folder's entries move with the swap: it must be writable.
             let probe = dir.join(format!(".srs-track-probe-{}", std::process::id()));
@@ -163,25 +188,36 @@ impl ReportDir {
                 f.sync_all().map_err(|e| write_error(&entry.path(), e))?;
             }
         }
+        if let Ok(d) = std::fs::File::open(&self.staging) {
+            let _ = d.sync_all();
+        }
+        let mut moved: Vec<std::ffi::OsString> = Vec::new();
         if self.dir.exists() {
             let old = std::fs::read_dir(&self.dir).map_err(|e| write_error(&self.dir, e))?;
             for entry in old.flatten() {
                 let file_name = entry.file_name();
                 let name = file_name.to_string_lossy();
-                let ours = self.own.iter().any(|o| *o == name)
-                    || name.starts_with(".tmp-")
-                    || name.starts_with(".srs-track-probe-");
+                let ours =
+                    self.own.iter().any(|o| *o == name) || name.starts_with(".srs-track-probe-");
                 let target = self.staging.join(&file_name);
                 if ours || target.exists() {
+                    moved.push(file_name.clone());
                     continue;
                 }
+                // A link where the file system has them, a copy where it has not.
                 std::fs::hard_link(entry.path(), &target)
+                    .or_else(|_| std::fs::copy(entry.path(), &target).map(|_| ()))
                     .map_err(|e| write_error(&entry.path(), e))?;
+                moved.push(file_name.clone());
             }
             crate::interrupt::check()?;
             swap_dirs(&self.staging, &self.dir)?;
-            // `staging` now holds the old report.
-            let _ = std::fs::remove_dir_all(&self.staging);
+            // `staging` now holds the old report: remove what we know of, and the
+            // folder only if nothing else appeared in it meanwhile.
+            for name in &moved {
+                let _ = std::fs::remove_file(self.staging.join(name));
+            }
+            let _ = std::fs::remove_dir(&self.staging);
         } else {
             crate::interrupt::check()?;
             std::fs::rename(&self.staging, &self.dir).map_err(|e| write_error(&self.dir, e))?;
@@ -218,10 +254,9 @@ fn swap_dirs(a: &Path, b: &Path) -> Result<()> {
             return Ok(());
         }
     }
-    // Two renames: between them there is no report at `b`, never a torn one.
-    let mut aside = a.as_os_str().to_owned();
-    aside.push(".old");
-    let aside = PathBuf::from(aside);
+    // Two renames: between them there is no report at `b`, never a torn one; a run
+    // killed there leaves the old one at `a.old`, which the next run puts back.
+    let aside = aside_path(a);
     std::fs::rename(b, &aside).map_err(|e| write_error(b, e))?;
     if let Err(e) = std::fs::rename(a, b) {
         let _ = std::fs::rename(&aside, b);
@@ -230,8 +265,45 @@ fn swap_dirs(a: &Path, b: &Path) -> Result<()> {
     std::fs::rename(&aside, a).map_err(|e| write_error(a, e))
 }
 
-/// Removes staging folders `.NAME.tmp-PID[.old]` in `parent` left by runs that were
-/// killed (their process is gone).
+/// Where the two-rename swap puts the old folder meanwhile.
+fn aside_path(staging: &Path) -> PathBuf {
+    let mut aside = staging.as_os_str().to_owned();
+    aside.push(".old");
+    PathBuf::from(aside)
+}
+
+/// Whether process `pid` has ended; `false` where `/proc` cannot tell (not Linux).
+fn process_gone(pid: u32) -> bool {
+    pid != std::process::id()
+        && Path::new("/proc/self").exists()
+        && !Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Puts back an old report set aside (`.NAME.tmp-PID.old`) by a run that was killed
+/// between the two renames of [`swap_dirs`]'s fallback.
+fn restore_aside(parent: &Path, name: &str, dir: &Path) {
+    let prefix = format!(".{name}.tmp-");
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file_name = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = file_name
+            .strip_prefix(&prefix)
+            .and_then(|r| r.strip_suffix(".old"))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if process_gone(pid) && std::fs::rename(entry.path(), dir).is_ok() {
+            return;
+        }
+    }
+}
+
+/// Removes staging folders `.NAME.tmp-PID` in `parent` left by runs that were killed
+/// (their process is gone). Set-aside old reports (`.old`) are left for
+/// [`restore_aside`].
 fn remove_stale_staging(parent: &Path, name: &str) {
     let prefix = format!(".{name}.tmp-");
     let Ok(entries) = std::fs::read_dir(parent) else {
@@ -239,18 +311,13 @@ fn remove_stale_staging(parent: &Path, name: &str) {
     };
     for entry in entries.flatten() {
         let file_name = entry.file_name().to_string_lossy().into_owned();
-        let Some(rest) = file_name.strip_prefix(&prefix) else {
+        let Some(pid) = file_name
+            .strip_prefix(&prefix)
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
             continue;
         };
-        let pid = rest.trim_end_matches(".old");
-        let Ok(pid) = pid.parse::<u32>() else {
-            continue;
-        };
-        // Only where /proc tells which processes live (Linux).
-        let gone = pid != std::process::id()
-            && Path::new("/proc/self").exists()
-            && !Path::new(&format!("/proc/{pid}")).exists();
-        if gone {
+        if process_gone(pid) {
             let _ = std::fs::remove_dir_all(entry.path());
         }
     }
@@ -267,6 +334,124 @@ pub fn write_error(path: &Path, e: impl std::fmt::Display) -> Error {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .map(|d| {
+                d.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.sort();
+        v
+    }
+
+    fn io(e: impl std::fmt::Display) -> Error {
+        write_error(Path::new("test"), e)
+    }
+
+    #[test]
+    fn a_report_folder_is_replaced_whole_keeping_foreign_files() -> Result<()> {
+        let root = tempfile::tempdir().map_err(io)?;
+        let dir = root.path().join("trial");
+        std::fs::create_dir(&dir).map_err(io)?;
+        for (name, text) in [
+            ("a.csv", "old a"),
+            ("b.csv", "old b"),
+            ("notes.txt", "mine"),
+        ] {
+            std::fs::write(dir.join(name), text).map_err(io)?;
+        }
+        let report = ReportDir::begin(&dir, &["a.csv", "b.csv"])?;
+        std::fs::write(report.staging().join("a.csv"), "new a").map_err(io)?;
+        report.commit()?;
+        // b.csv, ours but not written this time, is gone; notes.txt is kept.
+        assert_eq!(names(&dir), vec!["a.csv", "notes.txt"]);
+        assert_eq!(
+            std::fs::read_to_string(dir.join("a.csv")).map_err(io)?,
+            "new a"
+        );
+        assert_eq!(
+            std::fs::read_to_string(dir.join("notes.txt")).map_err(io)?,
+            "mine"
+        );
+        assert_eq!(names(root.path()), vec!["trial"], "no staging left");
+        Ok(())
+    }
+
+    #[test]
+    fn a_failed_report_leaves_the_old_folder_and_no_staging() -> Result<()> {
+        let root = tempfile::tempdir().map_err(io)?;
+        let dir = root.path().join("trial");
+        std::fs::create_dir(&dir).map_err(io)?;
+        std::fs::write(dir.join("a.csv"), "old").map_err(io)?;
+        {
+            let report = ReportDir::begin(&dir, &["a.csv"])?;
+            std::fs::write(report.staging().join("a.csv"), "half").map_err(io)?;
+            // Dropped without a commit: the run failed.
+        }
+        assert_eq!(
+            std::fs::read_to_string(dir.join("a.csv")).map_err(io)?,
+            "old"
+        );
+        assert_eq!(names(root.path()), vec!["trial"]);
+        Ok(())
+    }
+
+    #[test]
+    fn a_symlinked_report_folder_is_replaced_where_it_points() -> Result<()> {
+        let root = tempfile::tempdir().map_err(io)?;
+        let real = root.path().join("real");
+        std::fs::create_dir(&real).map_err(io)?;
+        std::fs::write(real.join("a.csv"), "old").map_err(io)?;
+        let link = root.path().join("link");
+        std::os::unix::fs::symlink(&real, &link).map_err(io)?;
+        let report = ReportDir::begin(&link, &["a.csv"])?;
+        std::fs::write(report.staging().join("a.csv"), "new").map_err(io)?;
+        report.commit()?;
+        assert!(std::fs::symlink_metadata(&link)
+            .map_err(io)?
+            .file_type()
+            .is_symlink());
+        assert_eq!(
+            std::fs::read_to_string(real.join("a.csv")).map_err(io)?,
+            "new"
+        );
+        Ok(())
+    }
+
+    #[test]
+    fn leftovers_of_killed_runs_are_cleaned_or_put_back() -> Result<()> {
+        let root = tempfile::tempdir().map_err(io)?;
+        let dir = root.path().join("trial");
+        // A pid that cannot be running: above the kernel's maximum.
+        let dead = 4_194_999_u32;
+        let staging = root.path().join(format!(".trial.tmp-{dead}"));
+        std::fs::create_dir(&staging).map_err(io)?;
+        std::fs::write(staging.join("a.csv"), "half").map_err(io)?;
+        // Killed between the fallback's two renames: the old report is aside.
+        let aside = root.path().join(format!(".trial.tmp-{dead}.old"));
+        std::fs::create_dir(&aside).map_err(io)?;
+        std::fs::write(aside.join("a.csv"), "old").map_err(io)?;
+        let report = ReportDir::begin(&dir, &["a.csv"])?;
+        assert_eq!(
+            std::fs::read_to_string(dir.join("a.csv")).map_err(io)?,
+            "old"
+        );
+        drop(report);
+        assert_eq!(names(root.path()), vec!["trial"]);
+        // A folder inside is refused, but an old version's dead staging folder goes.
+        std::fs::create_dir(dir.join(format!(".tmp-{dead}-report"))).map_err(io)?;
+        drop(ReportDir::begin(&dir, &["a.csv"])?);
+        assert_eq!(names(&dir), vec!["a.csv"]);
+        std::fs::create_dir(dir.join("sub")).map_err(io)?;
+        assert!(matches!(
+            ReportDir::begin(&dir, &["a.csv"]),
+            Err(Error::InvalidArgument { .. })
+        ));
+        Ok(())
+    }
 
     #[test]
     fn atomic_write_leaves_old_file_on_failure() -> Result<()> {

@@ -170,6 +170,9 @@ pub fn find_candidates_in(
         }
         None => (0, 0, w, h),
     };
+    if x1 <= x0 || y1 <= y0 {
+        return Vec::new();
+    }
     // Class and label arrays of the region only (half-size pixels x0..x1, y0..y1).
     let (rw, rh) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
     let mut class = vec![NONE; rw * rh];

@@ -170,6 +170,9 @@ pub fn check_frame_size(width: u32, height: u32) -> std::result::Result<(), Stri
 /// the tracker could not tell the bands from the blocks. Returns the offending
 /// `markers` field and a message.
 pub fn colour_clash(robot: &RobotSpec, layout: &FloorLayout) -> Option<(&'static str, String)> {
+    if layout.blocks.kind != crate::config::BlockType::Color {
+        return None;
+    }
     let block = layout.blocks.color.as_deref().and_then(Rgb::parse)?;
     let (colour, first) = band_colours(robot);
     let bgr = [block.0[2], block.0[1], block.0[0]];
@@ -848,6 +851,11 @@ pub fn stream_frames(
                 }
             }
             Message::Frame(index, frame) => {
+                // Also while frames before --start are skipped.
+                if let Err(e) = crate::interrupt::check() {
+                    result = Err(e);
+                    break;
+                }
                 info.decoded += 1;
                 info.width = frame.width;
                 info.height = frame.height;
