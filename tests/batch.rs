@@ -243,3 +243,41 @@ fn a_manifest_without_its_columns_is_refused() -> TestResult {
     assert_one_error_line(&stderr);
     Ok(())
 }
+
+#[test]
+fn a_stopped_batch_stops_its_trials_and_leaves_no_torn_report() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let manifest = dir.path().join("trials.csv");
+    six_trials(&manifest)?;
+    let out = dir.path().join("out");
+    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("srs-track"))
+        .arg("batch")
+        .arg(&manifest)
+        .arg("--out")
+        .arg(&out)
+        .args(["--jobs", "2", "--quiet"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()?;
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    std::process::Command::new("kill")
+        .args(["-s", "TERM", &child.id().to_string()])
+        .status()?;
+    let status = child.wait()?;
+    let mut stderr = String::new();
+    if let Some(mut pipe) = child.stderr.take() {
+        std::io::Read::read_to_string(&mut pipe, &mut stderr)?;
+    }
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("error: interrupted"), "{stderr}");
+    // No tables for a stopped batch; each trial folder is whole or absent, and the
+    // stopped trials removed their staging folders.
+    assert!(!out.join("table.md").exists());
+    for entry in std::fs::read_dir(&out)?.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        assert!(!name.starts_with('.'), "left {name}");
+        let summary = entry.path().join("summary.json");
+        assert!(summary.is_file(), "{name} is not a whole report");
+    }
+    Ok(())
+}
