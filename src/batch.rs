@@ -229,6 +229,10 @@ pub fn main_job_args(row: &TrialRow, dir: &Path) -> Vec<std::ffi::OsString> {
     }
     if let Some(g) = &row.gait {
         args.extend(["--gait".into(), g.into()]);
+        // Trials of one robot and gait share the model's prediction.
+        if let Some(out) = dir.parent() {
+            args.extend(["--model-cache".into(), out.join(".model-cache").into()]);
+        }
     }
     if let Some(f) = row.freq_hz {
         args.extend(["--freq".into(), f.to_string().into()]);

@@ -77,6 +77,10 @@ struct MainArgs {
     /// The actuation pressure (bar), for tables.
     #[arg(long)]
     pressure: Option<f64>,
+    /// A folder where the gait model's predicted contacts are kept and reused by trials
+    /// with the same robot and gait (`batch` uses OUT/.model-cache).
+    #[arg(long, value_name = "DIR")]
+    model_cache: Option<PathBuf>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -622,12 +626,11 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
     // everything is staged beside it and swapped in whole (old report or none).
     let report_dir = report::ReportDir::begin(&out, &report::track::TRACK_FILES)?;
     let staging = report_dir.staging().to_path_buf();
-    // The gait model runs beside the tracking.
+    // The gait model runs beside the tracking (or comes from --model-cache).
     let geometry = robot.geometry();
+    let cache = args.model_cache.clone();
     let prediction = gait.map(|g| {
-        std::thread::spawn(move || {
-            model::run(geometry, &ModelInput::Gait(g), &ModelOptions::default())
-        })
+        std::thread::spawn(move || model::cache::predicted_contacts(geometry, g, cache.as_deref()))
     });
     let options = srs_track::trial::TrialOptions {
         track: srs_track::track::TrackOptions {
@@ -711,7 +714,7 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
         layout: &layout,
         robot: &robot,
         gait: gait_name,
-        prediction: prediction.as_ref(),
+        prediction: prediction.as_deref(),
         trial: trial_info.as_ref(),
     };
     let summary = report::track::summary(&trial, &context, args.fps.is_some());

@@ -275,6 +275,9 @@ fn a_stopped_batch_stops_its_trials_and_leaves_no_torn_report() -> TestResult {
     assert!(!out.join("table.md").exists());
     for entry in std::fs::read_dir(&out)?.flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
+        if name == ".model-cache" {
+            continue;
+        }
         assert!(!name.starts_with('.'), "left {name}");
         let summary = entry.path().join("summary.json");
         assert!(summary.is_file(), "{name} is not a whole report");

@@ -313,3 +313,45 @@ fn the_calibration_pictures_beside_a_report_survive_its_replacement() -> TestRes
     assert_eq!(listing(dir.path()), vec!["trial".to_string()]);
     Ok(())
 }
+
+#[test]
+fn the_model_cache_gives_the_prediction_of_a_fresh_model_run() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let cache = dir.path().join("cache");
+    let run = |out: &str, cached: bool| -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+        let mut cmd = srs_track();
+        cmd.args([&sample("video.mp4"), "--calib", &sample("floor.toml")])
+            .args([
+                "--robot",
+                &sample("robot.toml"),
+                "--gait",
+                "helical-rolling",
+            ])
+            .args(["--freq", "0.5", "--end", "1", "--quiet", "--out"])
+            .arg(dir.path().join(out));
+        if cached {
+            cmd.arg("--model-cache").arg(&cache);
+        }
+        let output = cmd.output()?;
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let text = std::fs::read_to_string(dir.path().join(out).join("summary.json"))?;
+        Ok(serde_json::from_str(&text)?)
+    };
+    let fresh = run("fresh", false)?;
+    let first = run("first", true)?;
+    let entries: Vec<_> = std::fs::read_dir(&cache)?.flatten().collect();
+    assert_eq!(entries.len(), 1, "one cache entry");
+    let written = entries[0].metadata()?.modified()?;
+    let second = run("second", true)?;
+    // Read, not written again.
+    assert_eq!(entries[0].metadata()?.modified()?, written);
+    for s in [&first, &second] {
+        assert_eq!(s["contacts"], fresh["contacts"]);
+    }
+    assert!(fresh["contacts"]["predicted_mode"].is_u64(), "{fresh}");
+    Ok(())
+}

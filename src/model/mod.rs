@@ -4,6 +4,7 @@
 //! Entry point: [`run`], from a [`ModelInput`] (a gait to fit, or given joints) to a
 //! [`ModelResult`] with one [`ModelStep`] per instant of the period.
 
+pub mod cache;
 pub mod gaits;
 pub mod ik;
 pub mod kinematics;

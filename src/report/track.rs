@@ -18,7 +18,7 @@ use super::{commit_temporary, temporary_path, write_atomic};
 use crate::calibration::{homography, layout_corners, FloorCalibration};
 use crate::config::{FloorLayout, RobotSpec};
 use crate::error::Result;
-use crate::model::{predict, ModelResult};
+use crate::model::predict;
 use crate::track::{self, BandStatus, FrameTrack};
 use crate::trial::{Trial, VELOCITY_WINDOW_S};
 use crate::video::{Codec, Frame, FrameSink};
@@ -54,8 +54,9 @@ pub struct ReportContext<'a> {
     pub robot: &'a RobotSpec,
     /// The gait's name, if given.
     pub gait: Option<&'a str>,
-    /// The gait model's prediction for that gait.
-    pub prediction: Option<&'a ModelResult>,
+    /// The gait model's predicted contact count at each of its steps (step k at
+    /// phase k/N of the gait period), for that gait.
+    pub prediction: Option<&'a [usize]>,
     /// The trial's label and pressure, from a batch manifest or `--label/--pressure`.
     pub trial: Option<&'a TrialSummary>,
 }
@@ -220,14 +221,13 @@ fn string_keys(h: BTreeMap<usize, usize>) -> BTreeMap<String, usize> {
 }
 
 /// The predicted contact count at time `t` (the model step nearest the phase).
-fn predicted_at(prediction: &ModelResult, freq_hz: f64, t: f64) -> Option<usize> {
-    let steps = &prediction.steps;
-    if steps.is_empty() {
+fn predicted_at(prediction: &[usize], freq_hz: f64, t: f64) -> Option<usize> {
+    if prediction.is_empty() {
         return None;
     }
     let phase = (t * freq_hz).rem_euclid(1.0);
-    let k = ((phase * steps.len() as f64).round() as usize) % steps.len();
-    Some(steps[k].contacts.count)
+    let k = ((phase * prediction.len() as f64).round() as usize) % prediction.len();
+    Some(prediction[k])
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -315,11 +315,11 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
             method: CONTACT_METHOD,
             tolerance_mm: track::CONTACT_TOLERANCE_M * 1e3,
             observed_mode: predict::mode(&counts),
-            predicted_mode: context.prediction.and_then(|p| p.predicted_mode()),
+            predicted_mode: context.prediction.and_then(predict::mode),
             observed_histogram: string_keys(predict::histogram(&counts)),
             predicted_histogram: context
                 .prediction
-                .map(|p| string_keys(predict::histogram(&p.contact_counts()))),
+                .map(|p| string_keys(predict::histogram(p))),
             agreement,
         },
         trial: context.trial.cloned(),
@@ -746,7 +746,7 @@ impl Chart for VelocityChart<'_> {
 
 struct ContactsChart<'a> {
     trial: &'a Trial,
-    prediction: Option<&'a ModelResult>,
+    prediction: Option<&'a [usize]>,
 }
 
 impl Chart for ContactsChart<'_> {
