@@ -661,7 +661,6 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
                 bar.set_length(info.container_frames);
             }
             bar.inc(1);
-            srs_track::interrupt::check()?;
             if args.overlay {
                 if overlay.is_none() {
                     overlay = Some(report::track::Overlay::create(

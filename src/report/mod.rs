@@ -173,11 +173,6 @@ impl ReportDir {
         &self.staging
     }
 
-    /// The report folder.
-    pub fn dir(&self) -> &Path {
-        &self.dir
-    }
-
     /// Puts the staged report in place of the old one, in one rename.
     pub fn commit(mut self) -> Result<()> {
         crate::interrupt::check()?;
