@@ -147,19 +147,21 @@ impl Accuracy {
     }
 }
 
-/// The bundled samples: the velocity within the bound; the helical-rolling
-/// sample without identity swaps and with the true contact mode. (Band positions
-/// and per-frame contact counts are printed, not asserted: see the README for
-/// where they stand.)
+/// The bundled samples: the velocity within the bound and the true contact
+/// mode; the helical-rolling sample without identity swaps and with the true
+/// contact count in at least 90 % of frames. (Band positions, and the sidewinding
+/// sample's swaps and per-frame counts, are printed, not asserted: see the README
+/// for where they stand.)
 #[test]
 fn samples_match_their_truth() -> TestResult {
     for (name, freq) in [("sidewinding", 1.0), ("helical-rolling", 0.5)] {
         let (_, a) = analyse(&repo_path(&format!("samples/{name}")), Some(freq))?;
         eprintln!("{}", a.line(name));
         assert!(a.velocity_ok(), "{name}: velocity {a:?}");
+        assert_eq!(a.observed_mode, Some(a.true_mode), "{name}: contact mode");
         if name == "helical-rolling" {
             assert_eq!(a.swaps, 0, "{name}: identity swaps");
-            assert_eq!(a.observed_mode, Some(a.true_mode), "{name}: contact mode");
+            assert!(a.count_agreement >= 0.9, "{name}: contact counts {a:?}");
         }
     }
     Ok(())

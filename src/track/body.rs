@@ -186,6 +186,18 @@ pub struct FitSettings {
     /// deviation (m): a snake lies mostly on the floor, which picks the right one of
     /// the mirror-image shapes a single view allows when starting from nothing.
     pub height_prior_m: Option<f64>,
+    /// How the body rests on the floor.
+    pub rest: Rest,
+}
+
+/// How the fitted body rests on the floor (its skin never below it, either way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rest {
+    /// At rest under gravity: on the facet of its lower convex hull below its centre
+    /// of mass, which lies on the floor (a static body).
+    Facet,
+    /// Only its lowest point on the floor: a body tipping over, pivoting on it.
+    Lowest,
 }
 
 impl Default for FitSettings {
@@ -197,6 +209,7 @@ impl Default for FitSettings {
             shape: true,
             broyden: true,
             height_prior_m: None,
+            rest: Rest::Facet,
         }
     }
 }
@@ -212,6 +225,7 @@ impl FitSettings {
             shape: false,
             broyden: true,
             height_prior_m: Some(0.03),
+            rest: Rest::Facet,
         }
     }
 }
@@ -235,6 +249,78 @@ pub struct BodyFit {
 /// rotation vector, get a larger step) once, then kept up to date by Broyden's
 /// rank-one update after every accepted step (one evaluation per iteration instead of
 /// one per parameter); it is recomputed in full only when a step fails.
+/// The height at `at` of the lower convex hull of `points` (over the plane z = 0):
+/// the lowest `Σ λᵢ zᵢ` over convex weights `λ` with `Σ λᵢ (xᵢ, yᵢ) = at`, by a
+/// small simplex method (Bland's rule, big-M start). `None` if `at` lies outside
+/// the points' outline in the plane.
+pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64> {
+    const BIG: f64 = 1e4;
+    const EPS: f64 = 1e-12;
+    let n = points.len();
+    // Columns: the points (1, x − x₀, y − y₀), then three artificial ones.
+    let column = |j: usize| -> Vector3<f64> {
+        if j < n {
+            let p = &points[j];
+            Vector3::new(1.0, p.x - at.x, p.y - at.y)
+        } else {
+            let mut e = Vector3::zeros();
+            e[j - n] = 1.0;
+            e
+        }
+    };
+    let cost = |j: usize| if j < n { points[j].z } else { BIG };
+    let mut basis = [n, n + 1, n + 2];
+    let mut inverse = Matrix3::identity();
+    let mut value = Vector3::new(1.0, 0.0, 0.0);
+    for _ in 0..64 * (n + 3) {
+        let costs = Vector3::new(cost(basis[0]), cost(basis[1]), cost(basis[2]));
+        let duals = inverse.transpose() * costs;
+        let Some(entering) = (0..n)
+            .filter(|j| !basis.contains(j))
+            .find(|&j| cost(j) - duals.dot(&column(j)) < -EPS)
+        else {
+            if basis
+                .iter()
+                .zip(value.iter())
+                .any(|(&b, &v)| b >= n && v > 1e-9)
+            {
+                return None;
+            }
+            return Some(costs.dot(&value));
+        };
+        let direction = inverse * column(entering);
+        let mut leaving: Option<(usize, f64)> = None;
+        for i in 0..3 {
+            if direction[i] > EPS {
+                let ratio = value[i] / direction[i];
+                let better = leaving.is_none_or(|(l, best)| {
+                    ratio < best - EPS || (ratio <= best + EPS && basis[i] < basis[l])
+                });
+                if better {
+                    leaving = Some((i, ratio));
+                }
+            }
+        }
+        // Σ λ = 1 bounds the weights, so some row always limits the step.
+        let (row, _) = leaving?;
+        let pivot = direction[row];
+        let pivot_row = inverse.row(row) / pivot;
+        let pivot_value = value[row] / pivot;
+        for i in 0..3 {
+            if i != row {
+                let f = direction[i];
+                let updated = inverse.row(i) - pivot_row * f;
+                inverse.set_row(i, &updated);
+                value[i] -= pivot_value * f;
+            }
+        }
+        inverse.set_row(row, &pivot_row);
+        value[row] = pivot_value;
+        basis[row] = entering;
+    }
+    None
+}
+
 fn minimise(
     m: usize,
     eval: impl Fn(&DVector<f64>) -> DVector<f64>,
@@ -512,13 +598,28 @@ impl BodyModel {
         pose.frame_at_arc_length(self.band_s[i]) * Point3::origin()
     }
 
-    /// Lowest skin height at each floor-constraint sample.
-    fn lowest_heights<'a>(&'a self, pose: &'a RobotPose) -> impl Iterator<Item = f64> + 'a {
+    /// The lowest skin point of the cross-section at each floor-constraint sample,
+    /// with the neutral-axis point there: `(lowest, axis)`.
+    fn lowest_points<'a>(
+        &'a self,
+        pose: &'a RobotPose,
+    ) -> impl Iterator<Item = (Point3<f64>, Point3<f64>)> + 'a {
         let radius = self.geometry.radius;
         self.floor_s.iter().map(move |&s| {
             let f = pose.frame_at_arc_length(s);
-            let tz = (f.rotation * Vector3::z()).z.clamp(-1.0, 1.0);
-            f.translation.vector.z - radius * (1.0 - tz * tz).sqrt()
+            let t = f.rotation * Vector3::z();
+            let tz = t.z.clamp(-1.0, 1.0);
+            let across = (1.0 - tz * tz).sqrt();
+            let axis = Point3::from(f.translation.vector);
+            // Down across the tube: −(e_z − t_z·t)/|…|, whose horizontal part is
+            // t_z·t_xy/|…| (a vertical tangent has no lowest direction: straight down).
+            let side = if across > 1e-9 {
+                t.xy() * (radius * tz / across)
+            } else {
+                nalgebra::Vector2::zeros()
+            };
+            let lowest = Point3::new(axis.x + side.x, axis.y + side.y, axis.z - radius * across);
+            (lowest, axis)
         })
     }
 
@@ -559,12 +660,32 @@ impl BodyModel {
             }
         }
         if settings.floor {
+            let last = self.floor_s.len().saturating_sub(1);
+            let mut support = Vec::with_capacity(self.floor_s.len());
+            let (mut com, mut mass) = (nalgebra::Vector2::zeros(), 0.0);
             let mut lowest = f64::INFINITY;
-            for h in self.lowest_heights(&pose) {
-                r.push(h.min(0.0) / FLOOR_SIGMA_M);
-                lowest = lowest.min(h);
+            for (k, (p, axis)) in self.lowest_points(&pose).enumerate() {
+                r.push(p.z.min(0.0) / FLOOR_SIGMA_M);
+                lowest = lowest.min(p.z);
+                // Uniform mass per length: the samples are evenly spaced, the two
+                // ends stand for half a spacing each.
+                let w = if k == 0 || k == last { 0.5 } else { 1.0 };
+                com += axis.coords.xy() * w;
+                mass += w;
+                support.push(p);
             }
-            r.push(lowest / REST_SIGMA_M);
+            // At rest under gravity the body lies on the facet of its lower hull
+            // below its centre of mass, and that facet is the floor: the hull's
+            // height under the centre of mass is zero (it is at least the lowest
+            // point's, so this also puts the lowest point on the floor). A body
+            // tipping over has only its lowest point there.
+            let rest = match settings.rest {
+                Rest::Facet => {
+                    lower_hull_height(&support, &Point2::from(com / mass)).unwrap_or(lowest)
+                }
+                Rest::Lowest => lowest,
+            };
+            r.push(rest / REST_SIGMA_M);
         }
         let n = state.joints.len();
         for (k, x) in step.iter().enumerate() {
@@ -956,6 +1077,75 @@ pub(crate) mod tests {
         state
     }
 
+    /// `state` laid to rest on the floor: turned onto the facet of its skin's hull
+    /// nearest its centre of mass (rule C), lowest skin point at z = 0.
+    pub fn resting_state(model: &BodyModel, state: &BodyState) -> BodyState {
+        use crate::model::predict::{hull_facets, lowest_energy_facet, BodySamples};
+        let pose = state.pose(model.geometry);
+        let facets = hull_facets(&BodySamples::of(&pose)).expect("hull");
+        let up = lowest_energy_facet(&facets).expect("a stable facet").inward;
+        let tilt = Rotation3::rotation_between(&up, &Vector3::z()).expect("not upside down");
+        let mut rested = BodyState {
+            joints: state.joints.clone(),
+            rotation: tilt * state.rotation,
+            position: tilt * state.position,
+        };
+        let pose = rested.pose(model.geometry);
+        let heights = BodySamples::of(&pose).lowest_heights(&Vector3::z());
+        rested.position.z -= heights.iter().copied().fold(f64::INFINITY, f64::min);
+        rested
+    }
+
+    /// The lower hull's height under a point equals the lowest interpolated height
+    /// over all triangles of the points that contain it (brute force).
+    #[test]
+    fn lower_hull_height_matches_brute_force() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for trial in 0..200 {
+            let n = 3 + trial % 25;
+            let points: Vec<Point3<f64>> = (0..n)
+                .map(|_| {
+                    Point3::new(
+                        rng.gen_range(-1.0..1.0),
+                        rng.gen_range(-1.0..1.0),
+                        rng.gen_range(0.0..0.2),
+                    )
+                })
+                .collect();
+            let at = Point2::new(rng.gen_range(-0.5..0.5), rng.gen_range(-0.5..0.5));
+            let mut best: Option<f64> = None;
+            for i in 0..n {
+                for j in i + 1..n {
+                    for k in j + 1..n {
+                        let (a, b, c) = (points[i], points[j], points[k]);
+                        let m = nalgebra::Matrix2::new(b.x - a.x, c.x - a.x, b.y - a.y, c.y - a.y);
+                        let Some(inv) = m.try_inverse() else { continue };
+                        let w = inv * nalgebra::Vector2::new(at.x - a.x, at.y - a.y);
+                        let l = [1.0 - w.x - w.y, w.x, w.y];
+                        if l.iter().all(|&v| v >= -1e-12) {
+                            let z = l[0] * a.z + l[1] * b.z + l[2] * c.z;
+                            best = Some(best.map_or(z, |b: f64| b.min(z)));
+                        }
+                    }
+                }
+            }
+            let got = lower_hull_height(&points, &at);
+            match (got, best) {
+                (Some(g), Some(b)) => assert!((g - b).abs() < 1e-9, "trial {trial}: {g} vs {b}"),
+                (None, None) => {}
+                other => panic!("trial {trial}: {other:?}"),
+            }
+        }
+        // Collinear points (a straight body): the height along the line.
+        let line: Vec<Point3<f64>> = (0..5)
+            .map(|k| Point3::new(k as f64, 0.0, (k as f64 - 2.0).powi(2)))
+            .collect();
+        let h = lower_hull_height(&line, &Point2::new(2.5, 0.0)).expect("on the line");
+        assert!((h - 0.5).abs() < 1e-12, "{h}");
+        assert_eq!(lower_hull_height(&line, &Point2::new(2.5, 0.1)), None);
+    }
+
     #[test]
     fn closed_form_appearance_matches_sampling() {
         for tilt in [0.0, 30.0, 60.0] {
@@ -978,9 +1168,19 @@ pub(crate) mod tests {
 
     #[test]
     fn fit_recovers_a_lifted_body_from_its_bands() {
-        for tilt in [0.0, 30.0] {
+        // A body at rest (the default fit), and one tipping over, on its lowest
+        // point only (fitted on from the first as the tracker does).
+        for (tilt, rest) in [
+            (0.0, Rest::Facet),
+            (30.0, Rest::Facet),
+            (0.0, Rest::Lowest),
+            (30.0, Rest::Lowest),
+        ] {
             let model = model(tilt);
-            let truth = truth_state(&model);
+            let truth = match rest {
+                Rest::Facet => resting_state(&model, &truth_state(&model)),
+                Rest::Lowest => truth_state(&model),
+            };
             let pose = truth.pose(model.geometry);
             let observed: Vec<Option<BandObservation>> = (0..13)
                 .map(|i| {
@@ -990,7 +1190,15 @@ pub(crate) mod tests {
                     })
                 })
                 .collect();
-            let fit = model.fit_from_scratch(&observed).expect("fit");
+            let mut fit = model.fit_from_scratch(&observed).expect("fit");
+            if rest == Rest::Lowest {
+                let settings = FitSettings {
+                    rest,
+                    iterations: 50,
+                    ..FitSettings::default()
+                };
+                fit = model.fit(&fit.state, &observed, &settings);
+            }
             let fitted = fit.state.pose(model.geometry);
             let worst = (0..13)
                 .map(|i| (model.band_point(&fitted, i) - model.band_point(&pose, i)).norm())
@@ -1001,7 +1209,7 @@ pub(crate) mod tests {
             #[allow(clippy::print_stderr)]
             {
                 eprintln!(
-                    "tilt {tilt}: rms {:.4} px, worst band error {:.2} mm (highest band {:.0} mm), {} iterations",
+                    "tilt {tilt}, {rest:?}: rms {:.4} px, worst band error {:.2} mm (highest band {:.0} mm), {} iterations",
                     fit.rms_px,
                     worst * 1e3,
                     max_z * 1e3,

@@ -17,7 +17,7 @@ use crate::model::kinematics::SectionJoints;
 use crate::model::predict::{self, BodySamples};
 use crate::video::{Frame, FrameSource};
 
-use body::{BandObservation, BodyFit, BodyModel, BodyState, FitSettings};
+use body::{BandObservation, BodyFit, BodyModel, BodyState, FitSettings, Rest};
 use colour::ColourTable;
 
 /// Frames a band may go unseen and still be reported (its position from the body
@@ -130,6 +130,18 @@ impl std::fmt::Debug for Tracker {
 
 /// How well a fit explains a frame: mean squared residual (px²) plus a penalty of
 /// 4 px² for each band it leaves unexplained.
+/// F ratio a tipping body must reach over one at rest.
+const TIPPING_F: f64 = 3.9;
+
+/// The band centres' χ² of a fit.
+fn image_chi2(fit: &BodyFit) -> f64 {
+    fit.residuals_px
+        .iter()
+        .flatten()
+        .map(|e| (e / body::PIXEL_SIGMA).powi(2))
+        .sum()
+}
+
 fn score((fit, observed): &(BodyFit, Vec<Option<BandObservation>>)) -> f64 {
     let used = observed.iter().flatten().count();
     let missing = observed.len() - used;
@@ -426,6 +438,25 @@ impl Tracker {
                         .fit(&fit.state, observed, &FitSettings::default());
                 }
                 _ => break,
+            }
+        }
+        // A body at rest, or one tipping over (pivoting on its lowest point, two
+        // more degrees of freedom)? Tipping only where the bands demand it: a
+        // likelihood-ratio test of the band centres at 95 % (χ² with 2 degrees).
+        if fit.rms_px > RESTART_RMS_PX {
+            let tipping = self.model.fit(
+                &fit.state,
+                observed,
+                &FitSettings {
+                    rest: Rest::Lowest,
+                    ..FitSettings::default()
+                },
+            );
+            let used = observed.iter().flatten().count();
+            let dof = (2 * used).saturating_sub(14).max(1) as f64;
+            let (at_rest, tipped) = (image_chi2(&fit), image_chi2(&tipping));
+            if (at_rest - tipped) / 2.0 > TIPPING_F * tipped / dof {
+                fit = tipping;
             }
         }
         (fit.rms_px <= MAX_FIT_RMS_PX).then_some(fit)
