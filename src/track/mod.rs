@@ -507,7 +507,24 @@ impl Tracker {
         }
         if enough(&again) {
             let from = fit.as_ref().map_or(start, |f| &f.state).clone();
-            if let Some(better) = self.fit_checked(&from, &mut again) {
+            let claimed = again.clone();
+            let mut second = self.fit_checked(&from, &mut again).map(|f| (f, again));
+            // Bands found again that the body, bent as it was, cannot reach (a tip
+            // that swung across, a stretch folded the wrong way): bend it into place
+            // anew along all the bands found, as a fresh start does, and keep the
+            // better explanation.
+            let reached = second.as_ref().map_or(0, |(_, o)| o.iter().flatten().count());
+            if reached < claimed.iter().flatten().count() {
+                let regrown = self.model.fit_from_scratch_with(&claimed, false).and_then(|seed| {
+                    let mut o = claimed.clone();
+                    self.fit_checked(&seed.state, &mut o).map(|f| (f, o))
+                });
+                second = match (second, regrown) {
+                    (Some(a), Some(b)) => Some(if score(&b) < score(&a) { b } else { a }),
+                    (a, b) => a.or(b),
+                };
+            }
+            if let Some((better, again)) = second {
                 if fit.is_none()
                     || again.iter().flatten().count() > observed.iter().flatten().count()
                 {
