@@ -513,12 +513,17 @@ impl Tracker {
             // that swung across, a stretch folded the wrong way): bend it into place
             // anew along all the bands found, as a fresh start does, and keep the
             // better explanation.
-            let reached = second.as_ref().map_or(0, |(_, o)| o.iter().flatten().count());
+            let reached = second
+                .as_ref()
+                .map_or(0, |(_, o)| o.iter().flatten().count());
             if reached < claimed.iter().flatten().count() {
-                let regrown = self.model.fit_from_scratch_with(&claimed, false).and_then(|seed| {
-                    let mut o = claimed.clone();
-                    self.fit_checked(&seed.state, &mut o).map(|f| (f, o))
-                });
+                let regrown = self
+                    .model
+                    .fit_from_scratch_with(&claimed, false)
+                    .and_then(|seed| {
+                        let mut o = claimed.clone();
+                        self.fit_checked(&seed.state, &mut o).map(|f| (f, o))
+                    });
                 second = match (second, regrown) {
                     (Some(a), Some(b)) => Some(if score(&b) < score(&a) { b } else { a }),
                     (a, b) => a.or(b),
@@ -562,7 +567,16 @@ impl Tracker {
             .windows(2)
             .map(|w| w[1] - w[0])
             .fold(0.0, f64::max);
-        let margin = 1.5 * spacing_m * scale + reach;
+        // Far enough to walk the longest run of missing bands: a tip folded onto the
+        // body in the prediction may lie several band spacings from every band found.
+        let run = observed
+            .iter()
+            .fold((0usize, 0usize), |(longest, current), o| {
+                let current = if o.is_none() { current + 1 } else { 0 };
+                (longest.max(current), current)
+            })
+            .0;
+        let margin = (0.5 + run as f64) * spacing_m * scale + reach;
         let points = predicted
             .iter()
             .flatten()
@@ -701,16 +715,19 @@ impl Tracker {
             || self
                 .last_attempt
                 .is_none_or(|last| index >= last + RESTART_INTERVAL);
-        let tracked = if doubtful && due {
-            self.last_attempt = Some(index);
+        let tracked = if doubtful {
             // Lost, never found, or in doubt: start over on this frame too, and keep
             // whichever explains more bands better.
             // An audit of a good-looking track is a quick check; a doubtful or lost
-            // track gets the full search.
-            let search = !audit
-                || tracked.as_ref().is_none_or(|(fit, observed)| {
-                    fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
-                });
+            // track gets the full search when one is due, a quick one between.
+            let search = due
+                && (!audit
+                    || tracked.as_ref().is_none_or(|(fit, observed)| {
+                        fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
+                    }));
+            if due {
+                self.last_attempt = Some(index);
+            }
             let fresh = self.start(frame, search).and_then(|s| {
                 let pose = s.pose(self.model.geometry);
                 let predicted: Vec<Option<Point2<f64>>> =
