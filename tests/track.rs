@@ -149,7 +149,8 @@ impl Accuracy {
 
 /// The bundled samples: the velocity within the bound and the true contact
 /// mode; the helical-rolling sample without identity swaps and with the true
-/// contact count in at least 90 % of frames. (Band positions, and the sidewinding
+/// contact count in at least 90 % of frames and every band within 1 cm RMS of its
+/// true floor position. (Finer band positions, and the sidewinding
 /// sample's swaps and per-frame counts, are printed, not asserted: see the README
 /// for where they stand.)
 #[test]
@@ -162,6 +163,9 @@ fn samples_match_their_truth() -> TestResult {
         if name == "helical-rolling" {
             assert_eq!(a.swaps, 0, "{name}: identity swaps");
             assert!(a.count_agreement >= 0.9, "{name}: contact counts {a:?}");
+            // Every band within 1 cm RMS (the sample's floor unit is the cm),
+            // the raised free end included.
+            assert!(a.worst_band_rms <= 1.0, "{name}: band positions {a:?}");
         }
     }
     Ok(())

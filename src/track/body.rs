@@ -39,6 +39,8 @@ const PRIOR_SCALES: [f64; 3] = [0.05, 1.0, 2.0];
 pub const RANDOM_STARTS: usize = 8;
 /// Spread of the random bends tried on a fresh start (rad).
 pub const RANDOM_BEND_RAD: f64 = 0.5;
+/// Bends (rad) an end section is given, up and down, as fresh-start candidates.
+pub const LIFT_BENDS_RAD: [f64; 2] = [0.7, 1.4];
 /// Samples along a band for its appearance.
 pub const ALONG_SAMPLES: usize = 16;
 /// Samples around the skin for a band's appearance.
@@ -911,6 +913,7 @@ impl BodyModel {
         let fit = self.fit(&state, observed, &FitSettings::default());
         let fit = if search {
             let fit = self.best_mirror(fit, observed);
+            let fit = self.best_lifted(fit, observed);
             self.best_of_random(fit, observed, RANDOM_STARTS, 1)
         } else {
             fit
@@ -983,8 +986,34 @@ impl BodyModel {
         let (u, v) = state.joints[k].curvature(g.actuator_radius);
         let bend = base.rotation * Vector3::new(u, v, 0.0);
         let mirrored = base.rotation.inverse() * (bend - e * (2.0 * bend.dot(&e)));
+        self.with_bend(state, k, (mirrored.x, mirrored.y))
+    }
+
+    /// `state` with section `k` bent by `phi` (rad) in the vertical plane through
+    /// its base tangent (towards the floor's "up", or away for a negative `phi`):
+    /// from one view a stretch curving sideways and one rising towards the camera
+    /// can look alike, and neither is reached from the other by a local fit.
+    pub fn lift_section(&self, state: &BodyState, k: usize, phi: f64) -> BodyState {
+        let g = self.geometry;
+        let base = state
+            .pose(g)
+            .frame_at_arc_length(k as f64 * (g.section_length + g.section_gap));
+        let up = base.rotation.inverse() * Vector3::z();
+        let across = up.xy();
+        if across.norm() < 1e-9 {
+            return state.clone();
+        }
+        let dir = across.normalize();
+        self.with_bend(state, k, (phi * dir.x, phi * dir.y))
+    }
+
+    /// `state` with section `k`'s curvature vector set to `(u, v)`; the first
+    /// section keeps its tip frame (the rest of the body stays where it is), any
+    /// other turns about its base.
+    fn with_bend(&self, state: &BodyState, k: usize, (u, v): (f64, f64)) -> BodyState {
+        let g = self.geometry;
         let mut out = state.clone();
-        out.joints[k] = SectionJoints::from_curvature(mirrored.x, mirrored.y, g.actuator_radius);
+        out.joints[k] = SectionJoints::from_curvature(u, v, g.actuator_radius);
         if k == 0 {
             // Keep the first section's tip frame: base' = tip · S(q')⁻¹.
             let old = crate::model::kinematics::section_frame(
@@ -1005,6 +1034,29 @@ impl BodyModel {
             out.position = b_new.translation.vector;
         }
         out
+    }
+
+    /// The best of `fit` and the fits from an end section lifted off the floor or
+    /// curled towards it ([`BodyModel::lift_section`], [`LIFT_BENDS_RAD`]): the
+    /// free ends are what rises. (A middle section bent so would swing the whole
+    /// rest of the body.)
+    pub fn best_lifted(&self, fit: BodyFit, observed: &[Option<BandObservation>]) -> BodyFit {
+        let settings = FitSettings::default();
+        let mut best_cost = self.cost(&fit.state, observed, &settings);
+        let mut best = fit;
+        let last = self.geometry.sections.saturating_sub(1);
+        for k in if last > 0 { vec![0, last] } else { vec![0] } {
+            for phi in LIFT_BENDS_RAD.iter().flat_map(|&p| [p, -p]) {
+                let state = self.lift_section(&best.state, k, phi);
+                let candidate = self.fit(&state, observed, &settings);
+                let cost = self.cost(&candidate.state, observed, &settings);
+                if cost < best_cost {
+                    best_cost = cost;
+                    best = candidate;
+                }
+            }
+        }
+        best
     }
 
     /// The best of `fit` and the fits from its mirror images (every subset of
