@@ -192,6 +192,17 @@ pub struct FitSettings {
     pub rest: Rest,
 }
 
+/// How widely a fresh start looks for other explanations of the same bands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Search {
+    /// None: the chain of bands bent into place (between fuller searches).
+    Quick,
+    /// The free ends lifted or curled down too (an audit of a good-looking track).
+    Ends,
+    /// Also every mirror image and random bends (a lost or doubtful track).
+    Full,
+}
+
 /// How the fitted body rests on the floor (its skin never below it, either way).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Rest {
@@ -245,12 +256,18 @@ pub struct BodyFit {
     pub iterations: usize,
 }
 
-/// Levenberg–Marquardt on `eval` from x = 0; the solution and the iterations used.
-///
-/// The Jacobian is computed by forward differences (the last three parameters, a
-/// rotation vector, get a larger step) once, then kept up to date by Broyden's
-/// rank-one update after every accepted step (one evaluation per iteration instead of
-/// one per parameter); it is recomputed in full only when a step fails.
+thread_local! {
+    /// The optimal triangle of the last [`lower_hull_height`] on this thread.
+    static LAST_BASIS: std::cell::Cell<Option<[usize; 3]>> = const { std::cell::Cell::new(None) };
+}
+
+/// Forgets [`lower_hull_height`]'s last triangle on this thread, so that what a
+/// tracker computes does not depend on what ran on the thread before it (the
+/// warm start changes results in their last bits, and tracking amplifies them).
+pub fn reset_warm_start() {
+    LAST_BASIS.with(|last| last.set(None));
+}
+
 /// The height at `at` of the lower convex hull of `points` (over the plane z = 0):
 /// the lowest `Σ λᵢ zᵢ` over convex weights `λ` with `Σ λᵢ (xᵢ, yᵢ) = at`, by a
 /// small simplex method (Bland's rule, big-M start). `None` if `at` lies outside
@@ -271,9 +288,25 @@ pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64
         }
     };
     let cost = |j: usize| if j < n { points[j].z } else { BIG };
-    let mut basis = [n, n + 1, n + 2];
-    let mut inverse = Matrix3::identity();
-    let mut value = Vector3::new(1.0, 0.0, 0.0);
+    let b = Vector3::new(1.0, 0.0, 0.0);
+    // Start from the last call's triangle where it still holds the point (a fit
+    // calls this for nearly the same body again and again), else from the
+    // artificial basis.
+    let warm = LAST_BASIS.with(|last| last.get()).and_then(|basis| {
+        if basis.iter().any(|&j| j >= n) {
+            return None;
+        }
+        let inverse =
+            Matrix3::from_columns(&[column(basis[0]), column(basis[1]), column(basis[2])])
+                .try_inverse()?;
+        let value = inverse * b;
+        value
+            .iter()
+            .all(|&v| v >= 0.0)
+            .then_some((basis, inverse, value))
+    });
+    let (mut basis, mut inverse, mut value) =
+        warm.unwrap_or(([n, n + 1, n + 2], Matrix3::identity(), b));
     for _ in 0..64 * (n + 3) {
         let costs = Vector3::new(cost(basis[0]), cost(basis[1]), cost(basis[2]));
         let duals = inverse.transpose() * costs;
@@ -288,6 +321,7 @@ pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64
             {
                 return None;
             }
+            LAST_BASIS.with(|last| last.set(Some(basis)));
             return Some(costs.dot(&value));
         };
         let direction = inverse * column(entering);
@@ -323,6 +357,12 @@ pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64
     None
 }
 
+/// Levenberg–Marquardt on `eval` from x = 0; the solution and the iterations used.
+///
+/// The Jacobian is computed by forward differences (the last three parameters, a
+/// rotation vector, get a larger step) once, then kept up to date by Broyden's
+/// rank-one update after every accepted step (one evaluation per iteration instead of
+/// one per parameter); it is recomputed in full only when a step fails.
 fn minimise(
     m: usize,
     eval: impl Fn(&DVector<f64>) -> DVector<f64>,
@@ -871,15 +911,15 @@ impl BodyModel {
     /// body along the first bands, then the bands added a few at a time along the body
     /// (a chain bends into place one section after another).
     pub fn fit_from_scratch(&self, observed: &[Option<BandObservation>]) -> Option<BodyFit> {
-        self.fit_from_scratch_with(observed, true)
+        self.fit_from_scratch_with(observed, Search::Full)
     }
 
-    /// [`BodyModel::fit_from_scratch`]; without `search`, no mirror images and no
-    /// random bends are tried (a quick check, for audits of a running track).
+    /// [`BodyModel::fit_from_scratch`] with as much of the search for other
+    /// explanations as `search` asks.
     pub fn fit_from_scratch_with(
         &self,
         observed: &[Option<BandObservation>],
-        search: bool,
+        search: Search,
     ) -> Option<BodyFit> {
         // The bands seen as if on the floor (axis at the skin radius).
         let floor_points: Vec<(usize, Point3<f64>)> = observed
@@ -911,12 +951,14 @@ impl BodyModel {
         }
         // Final polish with everything, restarting the prior from the last fit.
         let fit = self.fit(&state, observed, &FitSettings::default());
-        let fit = if search {
-            let fit = self.best_mirror(fit, observed);
-            let fit = self.best_lifted(fit, observed);
-            self.best_of_random(fit, observed, RANDOM_STARTS, 1)
-        } else {
-            fit
+        let fit = match search {
+            Search::Full => {
+                let fit = self.best_mirror(fit, observed);
+                let fit = self.best_lifted(fit, observed);
+                self.best_of_random(fit, observed, RANDOM_STARTS, 1)
+            }
+            Search::Ends => self.best_lifted(fit, observed),
+            Search::Quick => fit,
         };
         // A last polish with the full Jacobian every iteration.
         let precise = FitSettings {

@@ -17,7 +17,7 @@ use crate::model::kinematics::SectionJoints;
 use crate::model::predict::{self, BodySamples};
 use crate::video::{Frame, FrameSource};
 
-use body::{BandObservation, BodyFit, BodyModel, BodyState, FitSettings, Rest};
+use body::{BandObservation, BodyFit, BodyModel, BodyState, FitSettings, Rest, Search};
 use colour::ColourTable;
 
 /// Frames a band may go unseen and still be reported (its position from the body
@@ -243,6 +243,7 @@ impl Tracker {
         let geometry = robot.geometry();
         let band_area_m2 = 2.0 * geometry.radius * width;
         let focal_px = camera.k[(0, 0)];
+        body::reset_warm_start();
         Ok(Tracker {
             model: BodyModel::new(geometry, band_s, width, camera),
             table,
@@ -329,7 +330,7 @@ impl Tracker {
     }
 
     /// Starts from nothing on `frame`: `None` if the bands are not found.
-    fn start(&mut self, frame: &Frame, search: bool) -> Option<BodyState> {
+    fn start(&mut self, frame: &Frame, search: Search) -> Option<BodyState> {
         let chain = self.chain(frame);
         let n = self.model.band_s.len();
         if chain.len() < MIN_BANDS.min(n).max(3) {
@@ -519,7 +520,7 @@ impl Tracker {
             if reached < claimed.iter().flatten().count() {
                 let regrown = self
                     .model
-                    .fit_from_scratch_with(&claimed, false)
+                    .fit_from_scratch_with(&claimed, Search::Quick)
                     .and_then(|seed| {
                         let mut o = claimed.clone();
                         self.fit_checked(&seed.state, &mut o).map(|f| (f, o))
@@ -718,13 +719,19 @@ impl Tracker {
         let tracked = if doubtful {
             // Lost, never found, or in doubt: start over on this frame too, and keep
             // whichever explains more bands better.
-            // An audit of a good-looking track is a quick check; a doubtful or lost
-            // track gets the full search when one is due, a quick one between.
-            let search = due
-                && (!audit
-                    || tracked.as_ref().is_none_or(|(fit, observed)| {
-                        fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
-                    }));
+            // A doubtful or lost track gets the full search when one is due, a
+            // quick one between; an audit of a good-looking track tries the free
+            // ends raised or curled down (the explanations that look alike).
+            let bad = tracked.as_ref().is_none_or(|(fit, observed)| {
+                fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
+            });
+            let search = if due && (!audit || bad) {
+                Search::Full
+            } else if audit {
+                Search::Ends
+            } else {
+                Search::Quick
+            };
             if due {
                 self.last_attempt = Some(index);
             }
