@@ -984,12 +984,10 @@ impl BodyModel {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let normal =
             rand_distr::Normal::new(0.0, RANDOM_BEND_RAD).unwrap_or_else(|_| unreachable!());
-        let settings = FitSettings::default();
         let r = self.geometry.actuator_radius;
-        let mut best_cost = self.cost(&fit.state, observed, &settings);
-        let mut best = fit;
+        let mut best = self.with_cost(fit, observed);
         for _ in 0..starts {
-            let mut state = best.state.clone();
+            let mut state = best.0.state.clone();
             for j in state.joints.iter_mut() {
                 let (u, v) = j.curvature(r);
                 *j = SectionJoints::from_curvature(
@@ -998,14 +996,30 @@ impl BodyModel {
                     r,
                 );
             }
-            let candidate = self.fit(&state, observed, &settings);
-            let cost = self.cost(&candidate.state, observed, &settings);
-            if cost < best_cost {
-                best_cost = cost;
-                best = candidate;
-            }
+            self.keep_better(&mut best, &state, observed);
         }
-        best
+        best.0
+    }
+
+    /// `fit` with its cost (default settings), for [`BodyModel::keep_better`].
+    fn with_cost(&self, fit: BodyFit, observed: &[Option<BandObservation>]) -> (BodyFit, f64) {
+        let cost = self.cost(&fit.state, observed, &FitSettings::default());
+        (fit, cost)
+    }
+
+    /// Fits from `start` and keeps the result in `best` if it costs less.
+    fn keep_better(
+        &self,
+        best: &mut (BodyFit, f64),
+        start: &BodyState,
+        observed: &[Option<BandObservation>],
+    ) {
+        let settings = FitSettings::default();
+        let candidate = self.fit(start, observed, &settings);
+        let cost = self.cost(&candidate.state, observed, &settings);
+        if cost < best.1 {
+            *best = (candidate, cost);
+        }
     }
 
     /// `state` with section `k`'s bend mirrored through the plane of its tangent and
@@ -1083,22 +1097,15 @@ impl BodyModel {
     /// free ends are what rises. (A middle section bent so would swing the whole
     /// rest of the body.)
     pub fn best_lifted(&self, fit: BodyFit, observed: &[Option<BandObservation>]) -> BodyFit {
-        let settings = FitSettings::default();
-        let mut best_cost = self.cost(&fit.state, observed, &settings);
-        let mut best = fit;
+        let mut best = self.with_cost(fit, observed);
         let last = self.geometry.sections.saturating_sub(1);
         for k in if last > 0 { vec![0, last] } else { vec![0] } {
             for phi in LIFT_BENDS_RAD.iter().flat_map(|&p| [p, -p]) {
-                let state = self.lift_section(&best.state, k, phi);
-                let candidate = self.fit(&state, observed, &settings);
-                let cost = self.cost(&candidate.state, observed, &settings);
-                if cost < best_cost {
-                    best_cost = cost;
-                    best = candidate;
-                }
+                let state = self.lift_section(&best.0.state, k, phi);
+                self.keep_better(&mut best, &state, observed);
             }
         }
-        best
+        best.0
     }
 
     /// The best of `fit` and the fits from its mirror images (every subset of
@@ -1106,25 +1113,18 @@ impl BodyModel {
     /// one away from it except through the bands' shapes and the floor, which the
     /// local fit alone may not reach.
     pub fn best_mirror(&self, fit: BodyFit, observed: &[Option<BandObservation>]) -> BodyFit {
-        let settings = FitSettings::default();
         let n = self.geometry.sections;
-        let mut best_cost = self.cost(&fit.state, observed, &settings);
-        let mut best = fit;
+        let mut best = self.with_cost(fit, observed);
         for mask in 1u32..(1 << n) {
-            let mut state = best.state.clone();
+            let mut state = best.0.state.clone();
             for k in 0..n {
                 if mask & (1 << k) != 0 {
                     state = self.mirror_section(&state, k);
                 }
             }
-            let candidate = self.fit(&state, observed, &settings);
-            let cost = self.cost(&candidate.state, observed, &settings);
-            if cost < best_cost {
-                best_cost = cost;
-                best = candidate;
-            }
+            self.keep_better(&mut best, &state, observed);
         }
-        best
+        best.0
     }
 }
 
