@@ -156,8 +156,12 @@ impl Accuracy {
 #[test]
 fn samples_match_their_truth() -> TestResult {
     for (name, freq) in [("sidewinding", 1.0), ("helical-rolling", 0.5)] {
-        let (_, a) = analyse(&repo_path(&format!("samples/{name}")), Some(freq))?;
-        eprintln!("{}", a.line(name));
+        let (trial, a) = analyse(&repo_path(&format!("samples/{name}")), Some(freq))?;
+        let tipping = trial.frames.iter().filter(|f| f.tipping).count();
+        eprintln!(
+            "{}; fitted as tipping over in {tipping} frames",
+            a.line(name)
+        );
         assert!(a.velocity_ok(), "{name}: velocity {a:?}");
         assert_eq!(a.observed_mode, Some(a.true_mode), "{name}: contact mode");
         if name == "helical-rolling" {
@@ -166,6 +170,8 @@ fn samples_match_their_truth() -> TestResult {
             // Every band within 1 cm RMS (the sample's floor unit is the cm),
             // the raised free end included.
             assert!(a.worst_band_rms <= 1.0, "{name}: band positions {a:?}");
+            // The synthetic helical roll never tips over: every frame at rest.
+            assert_eq!(tipping, 0, "{name}: frames fitted as tipping over");
         }
     }
     Ok(())

@@ -40,10 +40,10 @@ pub const TRACK_FILES: [&str; 12] = [
 ];
 
 /// How the bands are placed on the floor, for the summary.
-pub const MAPPING: &str = "each band's centre mapped through the calibrated camera onto the horizontal plane at the height of its neutral axis, that height from the robot's kinematic model fitted to all bands in the frame (resting on the floor, band centres corrected for the visible half of the tube); not through the z = 0 homography";
+pub const MAPPING: &str = "each band's centre mapped through the calibrated camera onto the horizontal plane at the height of its neutral axis, that height from the robot's kinematic model fitted to all bands in the frame (at rest on the floor on the facet of its lower convex hull under its centre of mass, or tipping over on its lowest point where the bands demand it (F test), see tracking.tipping_frames; band centres corrected for the visible half of the tube); not through the z = 0 homography";
 
 /// How contacts are observed, for the summary.
-pub const CONTACT_METHOD: &str = "per frame, the robot's kinematic model (robot.toml) fitted to the bands seen through the calibrated camera, resting on the floor: a body stretch is in contact where its lowest skin point is within 5 mm of the floor (the gait model's rule, MATH.md §7, sampled every 1 mm); stretches are counted as separate runs";
+pub const CONTACT_METHOD: &str = "per frame, the robot's kinematic model (robot.toml) fitted to the bands seen through the calibrated camera, at rest on the floor (or tipping over on its lowest point): a body stretch is in contact where its lowest skin point is within 5 mm of the floor (the gait model's rule, MATH.md §7, sampled every 1 mm); stretches are counted as separate runs";
 
 /// What the report needs besides the trial.
 #[derive(Debug, Clone, Copy)]
@@ -153,6 +153,9 @@ pub struct TrackingSummary {
     pub restarts: usize,
     /// Median RMS image residual of the body fits (px).
     pub fit_rms_px_median: Option<f64>,
+    /// Frames whose body was fitted as tipping over (resting on its lowest point
+    /// only) rather than at rest on the facet of its hull under its centre of mass.
+    pub tipping_frames: usize,
     /// How image points become floor points.
     pub mapping: &'static str,
 }
@@ -292,6 +295,7 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
             lost_frames: trial.frames.len() - tracked,
             restarts: trial.restarts,
             fit_rms_px_median: median(trial.frames.iter().filter_map(|f| f.fit_rms_px).collect()),
+            tipping_frames: trial.frames.iter().filter(|f| f.tipping).count(),
             mapping: MAPPING,
         },
         gait: GaitSummary {
@@ -459,7 +463,7 @@ pub fn markdown(s: &Summary) -> String {
     ));
     md.push_str("## Tracking\n\n");
     md.push_str(&format!(
-        "{} frames at {:.3} fps ({}), {}×{}; {} bands. Detected {:.1} %, interpolated {:.1} %; {} frames tracked, {} lost, {} restarts; median body-fit residual {} px.\n\n{}.\n\n",
+        "{} frames at {:.3} fps ({}), {}×{}; {} bands. Detected {:.1} %, interpolated {:.1} %; {} frames tracked, {} lost, {} restarts, {} fitted as tipping over; median body-fit residual {} px.\n\n{}.\n\n",
         s.video.frames,
         s.video.fps,
         s.video.fps_source,
@@ -471,6 +475,7 @@ pub fn markdown(s: &Summary) -> String {
         s.tracking.tracked_frames,
         s.tracking.lost_frames,
         s.tracking.restarts,
+        s.tracking.tipping_frames,
         fmt_opt(s.tracking.fit_rms_px_median, 2),
         capitalise(s.tracking.mapping)
     ));

@@ -254,6 +254,8 @@ pub struct BodyFit {
     pub rms_px: f64,
     /// Levenberg–Marquardt iterations.
     pub iterations: usize,
+    /// How the body was taken to rest on the floor.
+    pub rest: Rest,
 }
 
 thread_local! {
@@ -777,6 +779,7 @@ impl BodyModel {
             residuals_px,
             rms_px,
             iterations,
+            rest: settings.rest,
         }
     }
 

@@ -101,6 +101,9 @@ pub struct FrameTrack {
     pub joints: Option<Vec<SectionJoints>>,
     /// RMS image residual of the body fit (px).
     pub fit_rms_px: Option<f64>,
+    /// Whether the body was fitted as tipping over (on its lowest point only)
+    /// rather than at rest on its hull's facet; `false` if the fit failed.
+    pub tipping: bool,
 }
 
 /// Follows the bands from frame to frame.
@@ -698,6 +701,7 @@ impl Tracker {
             contacts: None,
             joints: None,
             fit_rms_px: None,
+            tipping: false,
         };
         let tracked = self
             .state
@@ -829,6 +833,7 @@ impl Tracker {
             contacts: Some(contacts),
             joints: Some(fit.state.joints.clone()),
             fit_rms_px: Some(fit.rms_px),
+            tipping: fit.rest == Rest::Lowest,
         }
     }
 }
