@@ -131,32 +131,16 @@ pub fn max_joint_difference(a: &[SectionJoints], b: &[SectionJoints]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// `C(w) = cos√w`.
-fn c_fn(w: f64) -> f64 {
+/// `(S(w), V(w), C(w)) = (sin√w / √w, (1 − cos√w) / w, cos√w)`, from one
+/// `sin_cos` of the half angle √w/2 (sin√w = 2·sin·cos, 1 − cos√w = 2·sin²), or
+/// their series where w is tiny.
+fn scv(w: f64) -> (f64, f64, f64) {
     if w < SERIES_THRESHOLD {
-        series(w, 0)
-    } else {
-        w.sqrt().cos()
-    }
-}
-
-/// `S(w) = sin√w / √w`.
-fn s_fn(w: f64) -> f64 {
-    if w < SERIES_THRESHOLD {
-        series(w, 1)
+        (series(w, 1), series(w, 2), series(w, 0))
     } else {
         let x = w.sqrt();
-        x.sin() / x
-    }
-}
-
-/// `V(w) = (1 - cos√w) / w = 2 sin²(√w/2) / w`.
-fn v_fn(w: f64) -> f64 {
-    if w < SERIES_THRESHOLD {
-        series(w, 2)
-    } else {
-        let half = (w.sqrt() / 2.0).sin();
-        2.0 * half * half / w
+        let (sh, ch) = (x / 2.0).sin_cos();
+        (2.0 * sh * ch / x, 2.0 * sh * sh / w, 1.0 - 2.0 * sh * sh)
     }
 }
 
@@ -181,8 +165,9 @@ fn factorial(n: u32) -> f64 {
 pub fn section_frame(joints: SectionJoints, xi: f64, length: f64, r: f64) -> IsometryMatrix3<f64> {
     let (u, v) = joints.curvature(r);
     let w = xi * xi * (u * u + v * v);
-    let s = xi * s_fn(w);
-    let c = xi * xi * v_fn(w);
+    let (sw, vw, cw) = scv(w);
+    let s = xi * sw;
+    let c = xi * xi * vw;
     let rot = Matrix3::new(
         1.0 - c * u * u,
         -c * u * v,
@@ -192,7 +177,7 @@ pub fn section_frame(joints: SectionJoints, xi: f64, length: f64, r: f64) -> Iso
         s * v,
         -s * u,
         -s * v,
-        c_fn(w),
+        cw,
     );
     let pos = Vector3::new(c * u, c * v, s) * length;
     IsometryMatrix3::from_parts(
