@@ -131,20 +131,16 @@ impl std::fmt::Debug for Tracker {
     }
 }
 
-/// How well a fit explains a frame: mean squared residual (px²) plus a penalty of
-/// 4 px² for each band it leaves unexplained.
 /// F ratio a tipping body must reach over one at rest.
 const TIPPING_F: f64 = 3.9;
 
-/// The band centres' χ² of a fit.
-fn image_chi2(fit: &BodyFit) -> f64 {
-    fit.residuals_px
-        .iter()
-        .flatten()
-        .map(|e| (e / body::PIXEL_SIGMA).powi(2))
-        .sum()
+/// Sum of the squared band-centre residuals of a fit (px²).
+fn squared_residuals(fit: &BodyFit) -> f64 {
+    fit.residuals_px.iter().flatten().map(|e| e * e).sum()
 }
 
+/// How well a fit explains a frame: mean squared residual (px²) plus a penalty of
+/// 4 px² for each band it leaves unexplained.
 fn score((fit, observed): &(BodyFit, Vec<Option<BandObservation>>)) -> f64 {
     let used = observed.iter().flatten().count();
     let missing = observed.len() - used;
@@ -445,8 +441,8 @@ impl Tracker {
             }
         }
         // A body at rest, or one tipping over (pivoting on its lowest point, two
-        // more degrees of freedom)? Tipping only where the bands demand it: a
-        // likelihood-ratio test of the band centres at 95 % (χ² with 2 degrees).
+        // more degrees of freedom)? Tipping only where the bands demand it: an F
+        // test of the band centres' residuals (2 and 2·bands − 14 degrees).
         if fit.rms_px > RESTART_RMS_PX {
             let tipping = self.model.fit(
                 &fit.state,
@@ -458,7 +454,7 @@ impl Tracker {
             );
             let used = observed.iter().flatten().count();
             let dof = (2 * used).saturating_sub(14).max(1) as f64;
-            let (at_rest, tipped) = (image_chi2(&fit), image_chi2(&tipping));
+            let (at_rest, tipped) = (squared_residuals(&fit), squared_residuals(&tipping));
             if (at_rest - tipped) / 2.0 > TIPPING_F * tipped / dof {
                 fit = tipping;
             }
@@ -710,10 +706,10 @@ impl Tracker {
         // Also audit a good-looking track now and then: a body slid by one band along
         // its chain, or bent the mirror way, can fit the image about as well.
         let audit = index % AUDIT_INTERVAL == 0;
-        let doubtful = audit
-            || tracked.as_ref().is_none_or(|(fit, observed)| {
-                fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
-            });
+        let bad = tracked.as_ref().is_none_or(|(fit, observed)| {
+            fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
+        });
+        let doubtful = audit || bad;
         // A fresh start costs as much as dozens of tracked frames: when merely in
         // doubt (not lost), try one at most every RESTART_INTERVAL frames.
         let due = tracked.is_none()
@@ -726,9 +722,6 @@ impl Tracker {
             // A doubtful or lost track gets the full search when one is due, a
             // quick one between; an audit of a good-looking track tries the free
             // ends raised or curled down (the explanations that look alike).
-            let bad = tracked.as_ref().is_none_or(|(fit, observed)| {
-                fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
-            });
             let search = if due && (!audit || bad) {
                 Search::Full
             } else if audit {
