@@ -272,7 +272,8 @@ pub fn reset_warm_start() {
 
 /// The height at `at` of the lower convex hull of `points` (over the plane z = 0):
 /// the lowest `Σ λᵢ zᵢ` over convex weights `λ` with `Σ λᵢ (xᵢ, yᵢ) = at`, by a
-/// small simplex method (Bland's rule, big-M start). `None` if `at` lies outside
+/// small simplex method (Bland's rule; from the last call's triangle where it still
+/// holds `at`, else a big-M start). `None` if `at` lies outside
 /// the points' outline in the plane.
 pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64> {
     const BIG: f64 = 1e4;
