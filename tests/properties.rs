@@ -56,6 +56,12 @@ fn spread(points: &[Point2<f64>]) -> bool {
         })
 }
 
+/// A floor point's depth in front of the camera `h` = K·[r1 r2 t] (K's last row is
+/// 0 0 1, so the homogeneous scale is the depth, in metres).
+fn depth(h: &Matrix3<f64>, p: &Point2<f64>) -> f64 {
+    (h * nalgebra::Vector3::new(p.x, p.y, 1.0)).z
+}
+
 proptest! {
     #[test]
     fn a_homography_maps_there_and_back(h in camera_homography(), pts in floor_points()) {
@@ -71,6 +77,9 @@ proptest! {
     #[test]
     fn the_dlt_recovers_the_homography_of_exact_points(h in camera_homography(), pts in floor_points()) {
         prop_assume!(spread(&pts));
+        // Only points a camera sees: in front of it, at least half a metre away. A point
+        // near its horizon (depth → 0) maps to millions of pixels, which no image holds.
+        prop_assume!(pts.iter().all(|p| depth(&h, p) > 0.5));
         let image: Vec<Point2<f64>> = pts.iter().map(|p| homography::apply(&h, p)).collect();
         let fitted = homography::dlt(&pts, &image).expect("fits");
         for (p, q) in pts.iter().zip(&image) {
