@@ -149,6 +149,9 @@ pub fn run(
         calibrated = Some(setup(&frame)?);
     }
     let mut frames = Vec::new();
+    // A doubtful frame waits one frame (its picture kept) to be fitted again from
+    // the next frame's state ([`Tracker::revisit`]) before it is reported.
+    let mut pending: Option<(Frame, FrameTrack)> = None;
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
         if calibrated.is_none() {
             calibrated = Some(setup(frame)?);
@@ -166,10 +169,23 @@ pub fn run(
             });
         }
         let tracked = tracker.process(frame, index, t);
-        on_frame(frame, &tracked, info, calibration)?;
-        frames.push(tracked);
+        if let Some((earlier, track)) = pending.take() {
+            let track = tracker.revisit(&earlier, &track).unwrap_or(track);
+            on_frame(&earlier, &track, info, calibration)?;
+            frames.push(track);
+        }
+        if Tracker::doubtful(&tracked) {
+            pending = Some((frame.clone(), tracked));
+        } else {
+            on_frame(frame, &tracked, info, calibration)?;
+            frames.push(tracked);
+        }
         Ok(())
     })?;
+    if let (Some((earlier, track)), Some((calibration, _))) = (pending, calibrated.as_ref()) {
+        on_frame(&earlier, &track, &info, calibration)?;
+        frames.push(track);
+    }
     let Some((calibration, tracker)) = calibrated else {
         return Err(Error::Video {
             path: video_path.to_path_buf(),

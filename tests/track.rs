@@ -8,7 +8,9 @@ use std::path::Path;
 
 use common::{repo_path, TestResult};
 use srs_track::config::{FloorLayout, RobotSpec};
+use srs_track::track::{FrameTrack, Tracker};
 use srs_track::trial::{self, Trial, TrialOptions};
+use srs_track::video::read_frame;
 
 /// How a trial's measurement compares with its truth.
 #[derive(Debug)]
@@ -174,6 +176,58 @@ fn samples_match_their_truth() -> TestResult {
             assert_eq!(tipping, 0, "{name}: frames fitted as tipping over");
         }
     }
+    Ok(())
+}
+
+/// A frame whose track was lost is fitted again from the next frame's state
+/// (`Tracker::revisit`, what the main job does for every doubtful frame): on the
+/// helical-rolling sample, the first frame recovered that way puts every band within
+/// 1 cm (the sample's unit) of its true floor position, and a record that is already
+/// better than the new fit is left alone.
+#[test]
+fn a_lost_frame_is_found_again_from_the_next_one() -> TestResult {
+    let dir = repo_path("samples/helical-rolling");
+    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
+    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+    let video = dir.join("video.mp4");
+    let (first, second) = (read_frame(&video, 0)?, read_frame(&video, 1)?);
+    let calibration = srs_track::calibration::calibrate(&first, &layout)?;
+    let mut tracker = Tracker::new(&robot, &calibration, layout.units.metres())?;
+    let found = tracker.process(&first, 0, 0.0);
+    tracker.process(&second, 1, 1.0 / 30.0);
+    let lost = FrameTrack {
+        bands: vec![None; found.bands.len()],
+        centroid: None,
+        contacts: None,
+        joints: None,
+        fit_rms_px: None,
+        tipping: false,
+        ..found.clone()
+    };
+    assert!(Tracker::doubtful(&lost));
+    let again = tracker
+        .revisit(&first, &lost)
+        .ok_or("frame 0 not found again")?;
+    assert_eq!((again.frame, again.time_s), (0, 0.0));
+    let mut truth: HashMap<usize, [f64; 2]> = HashMap::new();
+    for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
+        let row = row?;
+        if row[0].parse::<u64>()? == 0 {
+            truth.insert(row[2].parse()?, [row[3].parse()?, row[4].parse()?]);
+        }
+    }
+    for (i, band) in again.bands.iter().enumerate() {
+        let band = band.as_ref().ok_or("a band left out")?;
+        let t = truth.get(&i).ok_or("no truth")?;
+        let error = (band.floor.x - t[0]).hypot(band.floor.y - t[1]);
+        assert!(error < 1.0, "band {i}: {error:.2} cm from the truth");
+    }
+    // A record that explains the frame perfectly is not replaced.
+    let perfect = FrameTrack {
+        fit_rms_px: Some(0.0),
+        ..again.clone()
+    };
+    assert!(tracker.revisit(&first, &perfect).is_none());
     Ok(())
 }
 

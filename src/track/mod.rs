@@ -156,6 +156,23 @@ pub fn band_colours(robot: &RobotSpec) -> (Rgb, Option<Rgb>) {
     )
 }
 
+/// How likely a blob `d` (m, on the floor plane) from the last band of a chain is
+/// the next band along the body, `spacing` (m) further in arc length: `None` out of
+/// reach, else lower for nearer blobs and straighter turns (`turn(d)`: 1 − cos of the
+/// turn from the chain's heading). The next band is the nearest: a chord is never
+/// longer than its arc, and a stretch rising towards the camera looks shorter still,
+/// while the band after it lies further on (a rule that wants `d` near `spacing`
+/// skipped a foreshortened band there and shifted every later band's identity).
+fn next_band_cost(d: f64, spacing: f64, turn: impl Fn(f64) -> f64) -> Option<f64> {
+    (NEXT_BAND_REACH.0 * spacing..=NEXT_BAND_REACH.1 * spacing)
+        .contains(&d)
+        .then(|| d / spacing + 0.5 * turn(d))
+}
+
+/// The range of floor distances (in band spacings) where a chain looks for its next
+/// band: the upper end allows for perspective and band heights.
+const NEXT_BAND_REACH: (f64, f64) = (0.2, 1.35);
+
 /// The smallest frame side the tracker works on (px).
 pub const MIN_FRAME_SIDE: u32 = 64;
 /// The largest frame side the tracker works on (px): 4K UHD and DCI 4K. Its pixel
@@ -311,12 +328,8 @@ impl Tracker {
                 .filter(|&k| !used[k] && cands[k].class == self.classes[i])
                 .filter_map(|k| {
                     let q = floor[k]?;
-                    let d = (q - p).norm();
-                    if !(0.5 * spacing..=1.35 * spacing).contains(&d) {
-                        return None;
-                    }
-                    let turn = heading.map_or(0.0, |h| 1.0 - h.dot(&((q - p) / d)));
-                    Some((k, (d - spacing).abs() / spacing + 0.5 * turn))
+                    let turn = |d: f64| heading.map_or(0.0, |h| 1.0 - h.dot(&((q - p) / d)));
+                    next_band_cost((q - p).norm(), spacing, turn).map(|c| (k, c))
                 })
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             let Some((k, _)) = best else { break };
@@ -654,14 +667,11 @@ impl Tracker {
                     .filter(|b| b.class == self.classes[i] && !taken(&b.centre, observed))
                     .filter_map(|b| {
                         let q = on_floor(&b.centre)?;
-                        let d = (q - from).norm();
-                        if !(0.5 * spacing..=1.35 * spacing).contains(&d) {
-                            return None;
-                        }
-                        let turn = heading.map_or(0.0, |h| 1.0 - h.dot(&((q - from) / d)));
+                        let turn = |d: f64| heading.map_or(0.0, |h| 1.0 - h.dot(&((q - from) / d)));
                         let near =
                             predicted[i].map_or(0.0, |p| (b.centre - p).norm() / (spacing * scale));
-                        Some((b, (d - spacing).abs() / spacing + 0.5 * turn + 0.3 * near))
+                        next_band_cost((q - from).norm(), spacing, turn)
+                            .map(|c| (b, c + 0.3 * near))
                     })
                     .min_by(|a, b| a.1.total_cmp(&b.1));
                 if let Some((b, _)) = best {
@@ -722,7 +732,9 @@ impl Tracker {
             // A doubtful or lost track gets the full search when one is due, a
             // quick one between; an audit of a good-looking track tries the free
             // ends raised or curled down (the explanations that look alike).
-            let search = if due && (!audit || bad) {
+            let search = if tracked.is_none() {
+                Search::Lost
+            } else if due && (!audit || bad) {
                 Search::Full
             } else if audit {
                 Search::Ends
@@ -764,48 +776,21 @@ impl Tracker {
             return lost;
         };
         let pose = fit.state.pose(self.model.geometry);
-        let samples = BodySamples::of(&pose);
-        let heights = samples.lowest_heights(&Vector3::z());
-        let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
-        let contacts = predict::contacts_within(&heights, CONTACT_TOLERANCE_M);
-        let radius = self.model.geometry.radius;
-        let cam = &self.model.camera;
-        let mut sum = nalgebra::Vector2::zeros();
-        let mut bands = Vec::with_capacity(n);
         let fitted_px: Vec<Option<Point2<f64>>> =
             (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
         for i in 0..n {
-            let axis = self.model.band_point(&pose, i);
-            let j = ((self.model.band_s[i] / predict::SAMPLE_SPACING_M).round() as usize)
-                .min(heights.len() - 1);
-            let contact = heights[j] - lowest <= CONTACT_TOLERANCE_M;
-            let (floor, status, pixel) = match (observed[i].map(|o| o.centre), fitted_px[i]) {
-                (Some(obs), Some(pred)) => {
-                    // The measured centre, less the fit's offset of a band's visible
-                    // centre from its axis, back onto the plane of its fitted height.
-                    let bias = pred - cam.project(&axis).unwrap_or(pred);
-                    let at = cam.pixel_to_plane(&(obs - bias), axis.z).unwrap_or(axis);
-                    self.unseen[i] = 0;
-                    (at, BandStatus::Detected, obs)
-                }
-                _ => {
-                    self.unseen[i] += 1;
-                    (
-                        axis,
-                        BandStatus::Interpolated,
-                        fitted_px[i].unwrap_or_default(),
-                    )
-                }
-            };
-            sum += floor.coords.xy();
-            let _ = radius;
-            bands.push((self.unseen[i] <= MAX_BRIDGE_FRAMES).then(|| BandTrack {
-                pixel,
-                floor: Point3::from(floor.coords * self.units_per_metre),
-                status,
-                contact,
-            }));
+            if observed[i].is_some() && fitted_px[i].is_some() {
+                self.unseen[i] = 0;
+            } else {
+                self.unseen[i] += 1;
+            }
         }
+        let kept: Vec<bool> = self
+            .unseen
+            .iter()
+            .map(|&u| u <= MAX_BRIDGE_FRAMES)
+            .collect();
+        let track = self.frame_track(&fit, &observed, &fitted_px, &kept, index, time_s);
         // Predict the next frame: the fitted band positions moved as much as last time.
         self.predicted = (0..n)
             .map(|i| {
@@ -818,6 +803,54 @@ impl Tracker {
             .collect();
         self.previous = fitted_px;
         self.state = Some(fit.state.clone());
+        track
+    }
+
+    /// The frame's record from its fit: every band's floor point (measured ones
+    /// mapped onto the plane of their fitted height, the others from the fitted body
+    /// and marked interpolated; only the bands `kept`), the centroid, the contacts.
+    fn frame_track(
+        &self,
+        fit: &BodyFit,
+        observed: &[Option<BandObservation>],
+        fitted_px: &[Option<Point2<f64>>],
+        kept: &[bool],
+        index: u64,
+        time_s: f64,
+    ) -> FrameTrack {
+        let n = self.model.band_s.len();
+        let pose = fit.state.pose(self.model.geometry);
+        let samples = BodySamples::of(&pose);
+        let heights = samples.lowest_heights(&Vector3::z());
+        let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
+        let contacts = predict::contacts_within(&heights, CONTACT_TOLERANCE_M);
+        let cam = &self.model.camera;
+        let mut sum = nalgebra::Vector2::zeros();
+        let mut bands = Vec::with_capacity(n);
+        for i in 0..n {
+            let axis = self.model.band_point(&pose, i);
+            let fitted = fitted_px[i];
+            let j = ((self.model.band_s[i] / predict::SAMPLE_SPACING_M).round() as usize)
+                .min(heights.len() - 1);
+            let contact = heights[j] - lowest <= CONTACT_TOLERANCE_M;
+            let (floor, status, pixel) = match (observed[i].map(|o| o.centre), fitted) {
+                (Some(obs), Some(pred)) => {
+                    // The measured centre, less the fit's offset of a band's visible
+                    // centre from its axis, back onto the plane of its fitted height.
+                    let bias = pred - cam.project(&axis).unwrap_or(pred);
+                    let at = cam.pixel_to_plane(&(obs - bias), axis.z).unwrap_or(axis);
+                    (at, BandStatus::Detected, obs)
+                }
+                _ => (axis, BandStatus::Interpolated, fitted.unwrap_or_default()),
+            };
+            sum += floor.coords.xy();
+            bands.push(kept[i].then(|| BandTrack {
+                pixel,
+                floor: Point3::from(floor.coords * self.units_per_metre),
+                status,
+                contact,
+            }));
+        }
         FrameTrack {
             frame: index,
             time_s,
@@ -828,6 +861,57 @@ impl Tracker {
             fit_rms_px: Some(fit.rms_px),
             tipping: fit.rest == Rest::Lowest,
         }
+    }
+
+    /// Whether `track` is worth fitting again from a later frame's state
+    /// ([`Tracker::revisit`]): its frame was lost, or fitted doubtfully.
+    pub fn doubtful(track: &FrameTrack) -> bool {
+        track.fit_rms_px.is_none_or(|rms| rms > RESTART_RMS_PX)
+    }
+
+    /// `earlier`, the record of the frame just before the last one processed, fitted
+    /// again from the body's state in that last frame: a track that was lost, or
+    /// doubtful, on a frame (the first, or after a lost stretch, where a fresh start
+    /// could land in the wrong one of several explanations) is often found again
+    /// on the next one, and its state is a good start a frame away. The new fit is
+    /// returned where it explains the frame better ([`score`]: bands left
+    /// unexplained count against it); the tracker's own state is not changed.
+    pub fn revisit(&self, frame: &Frame, earlier: &FrameTrack) -> Option<FrameTrack> {
+        let n = self.model.band_s.len();
+        let state = self.state.as_ref()?;
+        let pose = state.pose(self.model.geometry);
+        let predicted: Vec<Option<Point2<f64>>> =
+            (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
+        let again = self.follow_from(frame, state, &predicted)?;
+        let before = earlier.fit_rms_px.map(|rms| {
+            let detected = earlier
+                .bands
+                .iter()
+                .flatten()
+                .filter(|b| b.status == BandStatus::Detected)
+                .count();
+            rms * rms + 4.0 * (n - detected) as f64 / n as f64
+        });
+        if before.is_some_and(|b| score(&again) >= b) {
+            return None;
+        }
+        // Bands bridged as before: those the earlier record kept, or found now.
+        let kept: Vec<bool> = (0..n)
+            .map(|i| {
+                again.1[i].is_some() || earlier.bands[i].is_some() || earlier.centroid.is_none()
+            })
+            .collect();
+        let pose = again.0.state.pose(self.model.geometry);
+        let fitted_px: Vec<Option<Point2<f64>>> =
+            (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
+        Some(self.frame_track(
+            &again.0,
+            &again.1,
+            &fitted_px,
+            &kept,
+            earlier.frame,
+            earlier.time_s,
+        ))
     }
 }
 
@@ -974,6 +1058,23 @@ mod tests {
 
     /// The observation model against the renderer: band centres found in a clean
     /// render of a lifted, curved body land where `predict_band` puts them.
+    #[test]
+    fn a_chain_takes_the_nearest_band_not_the_one_a_spacing_away() {
+        let straight = |_: f64| 0.0;
+        // A foreshortened next band (the stretch rises towards the camera) beats the
+        // band after it, a full spacing away on the floor.
+        let near = next_band_cost(0.04, 0.09, straight).unwrap_or(f64::INFINITY);
+        let skip = next_band_cost(0.09, 0.09, straight).unwrap_or(f64::INFINITY);
+        assert!(near < skip, "{near} vs {skip}");
+        // Out of reach either way: a blob on top of the last band, or two spacings on.
+        assert_eq!(next_band_cost(0.01, 0.09, straight), None);
+        assert_eq!(next_band_cost(0.18, 0.09, straight), None);
+        // At equal distances, the straighter way on wins.
+        let turned = next_band_cost(0.08, 0.09, |_| 1.0).unwrap_or(f64::INFINITY);
+        let ahead = next_band_cost(0.08, 0.09, |_| 0.0).unwrap_or(f64::INFINITY);
+        assert!(ahead < turned);
+    }
+
     #[test]
     #[allow(clippy::print_stderr)]
     fn band_centres_match_the_observation_model() {
