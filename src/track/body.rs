@@ -35,19 +35,6 @@ pub const REST_SIGMA_M: f64 = 0.001;
 const FLOOR_SAMPLE_M: f64 = 0.04;
 /// Prior scales: joints (m), position (m), rotation (rad).
 const PRIOR_SCALES: [f64; 3] = [0.05, 1.0, 2.0];
-/// Random bends tried on a fresh start.
-pub const RANDOM_STARTS: usize = 8;
-/// Further random bends tried by a fresh start on a lost track, until one fits well
-/// (each costs about a third of a millisecond).
-pub const LOST_RANDOM_STARTS: usize = 64;
-/// The height priors (m) a fresh start bends its straight start into place with:
-/// the first always, the others too on a lost track.
-const SCRATCH_HEIGHT_PRIORS_M: [f64; 2] = [0.03, 0.06];
-/// A fit this good (RMS, px) ends the lost track's search: the tracker's own bar for
-/// a track that needs no second look.
-const GOOD_FIT_RMS_PX: f64 = super::RESTART_RMS_PX;
-/// Spread of the random bends tried on a fresh start (rad).
-pub const RANDOM_BEND_RAD: f64 = 0.5;
 /// Bends (rad) an end section is given, up and down, as fresh-start candidates.
 pub const LIFT_BENDS_RAD: [f64; 2] = [0.7, 1.4];
 /// Samples along a band for its appearance.
@@ -208,12 +195,8 @@ pub enum Search {
     Quick,
     /// The free ends lifted or curled down too (an audit of a good-looking track).
     Ends,
-    /// Also every mirror image and random bends (a doubtful track).
+    /// Also every mirror image (a lost or doubtful track).
     Full,
-    /// As `Full`, and where that still leaves the bands doubtfully explained, more
-    /// random bends until one explains them well (a lost track, or the first frame:
-    /// nothing else to go on).
-    Lost,
 }
 
 /// How the fitted body rests on the floor (its skin never below it, either way).
@@ -250,7 +233,7 @@ impl FitSettings {
             prior_scale: 20.0,
             shape: false,
             broyden: true,
-            height_prior_m: Some(SCRATCH_HEIGHT_PRIORS_M[0]),
+            height_prior_m: Some(0.03),
             rest: Rest::Facet,
         }
     }
@@ -949,33 +932,29 @@ impl BodyModel {
                 Some((i, p))
             })
             .collect();
-        let start = self.planar_start(&floor_points)?;
-        let fit = self.grown(&start, observed, SCRATCH_HEIGHT_PRIORS_M[0]);
-        // With nothing else to go on, also from a looser height prior: how far
-        // the bends settle from the floor picks the basin the fit ends in.
-        let fit = if search == Search::Lost {
-            let mut best = self.with_cost(fit, observed);
-            for &sigma in &SCRATCH_HEIGHT_PRIORS_M[1..] {
-                let other = self.grown(&start, observed, sigma);
-                let cost = self.cost(&other.state, observed, &FitSettings::default());
-                if cost < best.1 {
-                    best = (other, cost);
-                }
+        let mut state = self.planar_start(&floor_points)?;
+        let n = observed.len();
+        let mut upto = 4;
+        loop {
+            let subset: Vec<Option<BandObservation>> = observed
+                .iter()
+                .enumerate()
+                .map(|(i, o)| if i < upto { *o } else { None })
+                .collect();
+            state = self
+                .fit(&state, &subset, &FitSettings::from_scratch())
+                .state;
+            if upto >= n {
+                break;
             }
-            best.0
-        } else {
-            fit
-        };
+            upto = (upto + 3).min(n);
+        }
+        // Final polish with everything, restarting the prior from the last fit.
+        let fit = self.fit(&state, observed, &FitSettings::default());
         let fit = match search {
-            Search::Full | Search::Lost => {
+            Search::Full => {
                 let fit = self.best_mirror(fit, observed);
-                let fit = self.best_lifted(fit, observed);
-                let fit = self.best_of_random(fit, observed, RANDOM_STARTS, 1, f64::INFINITY);
-                if search == Search::Lost {
-                    self.best_of_random(fit, observed, LOST_RANDOM_STARTS, 2, GOOD_FIT_RMS_PX)
-                } else {
-                    fit
-                }
+                self.best_lifted(fit, observed)
             }
             Search::Ends => self.best_lifted(fit, observed),
             Search::Quick => fit,
@@ -987,75 +966,6 @@ impl BodyModel {
             ..FitSettings::default()
         };
         Some(self.fit(&fit.state, observed, &precise))
-    }
-
-    /// The planar `start` bent into place along `observed` a few bands at a time,
-    /// from the first band on, heights pulled towards the floor with `height_prior_m`;
-    /// then polished with every band.
-    fn grown(
-        &self,
-        start: &BodyState,
-        observed: &[Option<BandObservation>],
-        height_prior_m: f64,
-    ) -> BodyFit {
-        let settings = FitSettings {
-            height_prior_m: Some(height_prior_m),
-            ..FitSettings::from_scratch()
-        };
-        let n = observed.len();
-        let mut state = start.clone();
-        let mut upto = 4;
-        loop {
-            let subset: Vec<Option<BandObservation>> = observed
-                .iter()
-                .enumerate()
-                .map(|(i, o)| if i < upto { *o } else { None })
-                .collect();
-            state = self.fit(&state, &subset, &settings).state;
-            if upto >= n {
-                break;
-            }
-            upto = (upto + 3).min(n);
-        }
-        // Final polish with everything, restarting the prior from the last fit.
-        self.fit(&state, observed, &FitSettings::default())
-    }
-
-    /// The best of `fit` and fits from `starts` random bends around it (each section's
-    /// curvature vector moved by N(0, [`RANDOM_BEND_RAD`]²) per component, seeded):
-    /// a wider search than [`BodyModel::best_mirror`], for a fresh start. Stops early
-    /// once the best fit's RMS is at most `enough_px`.
-    pub fn best_of_random(
-        &self,
-        fit: BodyFit,
-        observed: &[Option<BandObservation>],
-        starts: usize,
-        seed: u64,
-        enough_px: f64,
-    ) -> BodyFit {
-        use rand::SeedableRng;
-        use rand_distr::Distribution;
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let normal =
-            rand_distr::Normal::new(0.0, RANDOM_BEND_RAD).unwrap_or_else(|_| unreachable!());
-        let r = self.geometry.actuator_radius;
-        let mut best = self.with_cost(fit, observed);
-        for _ in 0..starts {
-            if best.0.rms_px <= enough_px {
-                break;
-            }
-            let mut state = best.0.state.clone();
-            for j in state.joints.iter_mut() {
-                let (u, v) = j.curvature(r);
-                *j = SectionJoints::from_curvature(
-                    u + normal.sample(&mut rng),
-                    v + normal.sample(&mut rng),
-                    r,
-                );
-            }
-            self.keep_better(&mut best, &state, observed);
-        }
-        best.0
     }
 
     /// `fit` with its cost (default settings), for [`BodyModel::keep_better`].

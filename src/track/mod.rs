@@ -732,9 +732,7 @@ impl Tracker {
             // A doubtful or lost track gets the full search when one is due, a
             // quick one between; an audit of a good-looking track tries the free
             // ends raised or curled down (the explanations that look alike).
-            let search = if tracked.is_none() {
-                Search::Lost
-            } else if due && (!audit || bad) {
+            let search = if due && (!audit || bad) {
                 Search::Full
             } else if audit {
                 Search::Ends
