@@ -143,8 +143,12 @@ fn squared_residuals(fit: &BodyFit) -> f64 {
 /// 4 px² for each band it leaves unexplained.
 fn score((fit, observed): &(BodyFit, Vec<Option<BandObservation>>)) -> f64 {
     let used = observed.iter().flatten().count();
-    let missing = observed.len() - used;
-    fit.rms_px * fit.rms_px + 4.0 * missing as f64 / observed.len().max(1) as f64
+    score_of(fit.rms_px, observed.len() - used, observed.len())
+}
+
+/// [`score`] of a fit of `rms_px` that leaves `missing` of `bands` unexplained.
+fn score_of(rms_px: f64, missing: usize, bands: usize) -> f64 {
+    rms_px * rms_px + 4.0 * missing as f64 / bands.max(1) as f64
 }
 
 /// The bands' colours of `robot`: `(band colour, first colour)`.
@@ -371,11 +375,15 @@ impl Tracker {
 
     /// The bands of `frame` found near where `state` puts them.
     pub fn observe(&self, frame: &Frame, state: &BodyState) -> Vec<Option<BandObservation>> {
+        self.measure(frame, &self.predicted_bands(state))
+    }
+
+    /// Where `state` puts each band's centre in the image.
+    fn predicted_bands(&self, state: &BodyState) -> Vec<Option<Point2<f64>>> {
         let pose = state.pose(self.model.geometry);
-        let predicted: Vec<Option<Point2<f64>>> = (0..self.model.band_s.len())
+        (0..self.model.band_s.len())
             .map(|i| self.model.predict_band(&pose, i))
-            .collect();
-        self.measure(frame, &predicted)
+            .collect()
     }
 
     /// Finds the bands near where the body predicts them.
@@ -507,10 +515,7 @@ impl Tracker {
         // Second pass: predictions from this frame's fit (or, without one, the
         // whole-frame blobs assigned to the predictions).
         let predicted: Vec<Option<Point2<f64>>> = match &fit {
-            Some(f) => {
-                let pose = f.state.pose(self.model.geometry);
-                (0..n).map(|i| self.model.predict_band(&pose, i)).collect()
-            }
+            Some(f) => self.predicted_bands(&f.state),
             None => first_guess.to_vec(),
         };
         let mut again = self.measure(frame, &predicted);
@@ -742,12 +747,9 @@ impl Tracker {
             if due {
                 self.last_attempt = Some(index);
             }
-            let fresh = self.start(frame, search).and_then(|s| {
-                let pose = s.pose(self.model.geometry);
-                let predicted: Vec<Option<Point2<f64>>> =
-                    (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
-                self.follow_from(frame, &s, &predicted)
-            });
+            let fresh = self
+                .start(frame, search)
+                .and_then(|s| self.follow_from(frame, &s, &self.predicted_bands(&s)));
             match (tracked, fresh) {
                 (Some(a), Some(b)) => {
                     if score(&b) < score(&a) {
@@ -773,9 +775,7 @@ impl Tracker {
             lost.bands = vec![None; n];
             return lost;
         };
-        let pose = fit.state.pose(self.model.geometry);
-        let fitted_px: Vec<Option<Point2<f64>>> =
-            (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
+        let fitted_px = self.predicted_bands(&fit.state);
         for i in 0..n {
             if observed[i].is_some() && fitted_px[i].is_some() {
                 self.unseen[i] = 0;
@@ -877,10 +877,7 @@ impl Tracker {
     pub fn revisit(&self, frame: &Frame, earlier: &FrameTrack) -> Option<FrameTrack> {
         let n = self.model.band_s.len();
         let state = self.state.as_ref()?;
-        let pose = state.pose(self.model.geometry);
-        let predicted: Vec<Option<Point2<f64>>> =
-            (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
-        let again = self.follow_from(frame, state, &predicted)?;
+        let again = self.follow_from(frame, state, &self.predicted_bands(state))?;
         let before = earlier.fit_rms_px.map(|rms| {
             let detected = earlier
                 .bands
@@ -888,7 +885,7 @@ impl Tracker {
                 .flatten()
                 .filter(|b| b.status == BandStatus::Detected)
                 .count();
-            rms * rms + 4.0 * (n - detected) as f64 / n as f64
+            score_of(rms, n - detected, n)
         });
         if before.is_some_and(|b| score(&again) >= b) {
             return None;
@@ -899,13 +896,10 @@ impl Tracker {
                 again.1[i].is_some() || earlier.bands[i].is_some() || earlier.centroid.is_none()
             })
             .collect();
-        let pose = again.0.state.pose(self.model.geometry);
-        let fitted_px: Vec<Option<Point2<f64>>> =
-            (0..n).map(|i| self.model.predict_band(&pose, i)).collect();
         Some(self.frame_track(
             &again.0,
             &again.1,
-            &fitted_px,
+            &self.predicted_bands(&again.0.state),
             &kept,
             earlier.frame,
             earlier.time_s,
