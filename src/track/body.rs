@@ -45,8 +45,9 @@ pub const AROUND_SAMPLES: usize = 96;
 const CAP_RINGS: usize = 2;
 /// Standard deviation of a band's measured image covariance entries (px²).
 pub const COV_SIGMA: f64 = 1.0;
-/// Variance the video's blur adds to a band's image, beyond its geometry (px²).
-pub const BLUR_VARIANCE: f64 = 0.0;
+/// Standard deviation of the prior on a frame's image blur, step from the start's
+/// (px²; see [`BodyState::blur_px2`]).
+pub const BLUR_PRIOR_PX2: f64 = 0.3;
 /// Variance a pixel's footprint adds to a blob's (px²).
 const PIXEL_VARIANCE: f64 = 1.0 / 12.0;
 
@@ -128,6 +129,14 @@ pub struct BodyState {
     pub rotation: Rotation3<f64>,
     /// Base position.
     pub position: Vector3<f64>,
+    /// Variance the image's blur adds to every band's image beyond its geometry, in
+    /// each direction (px²): fitted with the body, from the bands' measured shapes.
+    /// Video stores colour at half resolution (4:2:0) and a lens or a moving body
+    /// blurs: a band's colour blob is larger than its outline by this much, and a
+    /// fit that took it for the outline would bring the band nearer the camera (a
+    /// raised end fitted a centimetre too high). Can be negative (a blob's faint edge
+    /// pixels that fail the colour test make it smaller).
+    pub blur_px2: [f64; 3],
 }
 
 impl BodyState {
@@ -141,10 +150,11 @@ impl BodyState {
     }
 
     fn params(&self) -> usize {
-        2 * self.joints.len() + 6
+        2 * self.joints.len() + 9
     }
 
-    /// The state moved by the parameter step `x` (joints, position, rotation vector).
+    /// The state moved by the parameter step `x` (joints, position, rotation vector,
+    /// blur).
     fn stepped(&self, x: &DVector<f64>) -> BodyState {
         let n = self.joints.len();
         let joints = self
@@ -162,6 +172,11 @@ impl BodyState {
             joints,
             rotation: self.rotation * Rotation3::new(omega),
             position: self.position + Vector3::new(x[p], x[p + 1], x[p + 2]),
+            blur_px2: [
+                self.blur_px2[0] + x[p + 6],
+                self.blur_px2[1] + x[p + 7],
+                self.blur_px2[2] + x[p + 8],
+            ],
         }
     }
 }
@@ -358,9 +373,9 @@ pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64
 
 /// Levenberg–Marquardt on `eval` from x = 0; the solution and the iterations used.
 ///
-/// The Jacobian is computed by forward differences (the last three parameters, a
-/// rotation vector, get a larger step) once, then kept up to date by Broyden's
-/// rank-one update after every accepted step (one evaluation per iteration instead of
+/// The Jacobian is computed by forward differences (the last six parameters, a
+/// rotation vector and the blur, get a larger step) once, then kept up to date by
+/// Broyden's rank-one update after every accepted step (one evaluation per iteration instead of
 /// one per parameter); it is recomputed in full only when a step fails.
 fn minimise(
     m: usize,
@@ -371,7 +386,7 @@ fn minimise(
     let numeric = |x: &DVector<f64>, r: &DVector<f64>| {
         let mut jac = DMatrix::zeros(r.len(), m);
         for k in 0..m {
-            let h = if k + 3 < m { 1e-7 } else { 1e-6 };
+            let h = if k + 6 < m { 1e-7 } else { 1e-6 };
             let mut xk = x.clone();
             xk[k] += h;
             let rk = eval(&xk);
@@ -686,9 +701,10 @@ impl BodyModel {
             if let Some(c) = obs.cov.filter(|_| settings.shape) {
                 match app {
                     Some(a) => {
-                        r.push((a.cov[0] + BLUR_VARIANCE - c[0]) / COV_SIGMA);
-                        r.push(std::f64::consts::SQRT_2 * (a.cov[1] - c[1]) / COV_SIGMA);
-                        r.push((a.cov[2] + BLUR_VARIANCE - c[2]) / COV_SIGMA);
+                        let b = state.blur_px2;
+                        r.push((a.cov[0] + b[0] - c[0]) / COV_SIGMA);
+                        r.push(std::f64::consts::SQRT_2 * (a.cov[1] + b[1] - c[1]) / COV_SIGMA);
+                        r.push((a.cov[2] + b[2] - c[2]) / COV_SIGMA);
                     }
                     None => r.extend([1e3, 1e3, 1e3]),
                 }
@@ -734,8 +750,10 @@ impl BodyModel {
                 PRIOR_SCALES[0]
             } else if k < 2 * n + 3 {
                 PRIOR_SCALES[1]
-            } else {
+            } else if k < 2 * n + 6 {
                 PRIOR_SCALES[2]
+            } else {
+                BLUR_PRIOR_PX2
             };
             r.push(x / (scale * settings.prior_scale));
         }
@@ -837,6 +855,7 @@ impl BodyModel {
             joints: vec![SectionJoints::default(); self.geometry.sections],
             rotation,
             position: base.coords,
+            blur_px2: [0.0; 3],
         })
     }
 
@@ -899,6 +918,7 @@ impl BodyModel {
             joints,
             rotation,
             position: Vector3::zeros(),
+            blur_px2: [0.0; 3],
         };
         // Place it so that its first seen band lands on that band's floor point.
         let (i0, p0) = points[0];
@@ -911,15 +931,17 @@ impl BodyModel {
     /// body along the first bands, then the bands added a few at a time along the body
     /// (a chain bends into place one section after another).
     pub fn fit_from_scratch(&self, observed: &[Option<BandObservation>]) -> Option<BodyFit> {
-        self.fit_from_scratch_with(observed, Search::Full)
+        self.fit_from_scratch_with(observed, Search::Full, [0.0; 3])
     }
 
     /// [`BodyModel::fit_from_scratch`] with as much of the search for other
-    /// explanations as `search` asks.
+    /// explanations as `search` asks, from the image blur `blur_px2` (the video's, as
+    /// a track has fitted it so far: see [`BodyState::blur_px2`]).
     pub fn fit_from_scratch_with(
         &self,
         observed: &[Option<BandObservation>],
         search: Search,
+        blur_px2: [f64; 3],
     ) -> Option<BodyFit> {
         // The bands seen as if on the floor (axis at the skin radius).
         let floor_points: Vec<(usize, Point3<f64>)> = observed
@@ -933,6 +955,7 @@ impl BodyModel {
             })
             .collect();
         let mut state = self.planar_start(&floor_points)?;
+        state.blur_px2 = blur_px2;
         let n = observed.len();
         let mut upto = 4;
         loop {

@@ -113,6 +113,8 @@ pub struct Tracker {
     classes: Vec<u8>,
     units_per_metre: f64,
     state: Option<BodyState>,
+    /// The image blur of the last frame fitted (a fresh start's first guess).
+    blur_px2: [f64; 3],
     predicted: Vec<Option<Point2<f64>>>,
     previous: Vec<Option<Point2<f64>>>,
     unseen: Vec<usize>,
@@ -270,6 +272,7 @@ impl Tracker {
             classes,
             units_per_metre: 1.0 / metres_per_unit,
             state: None,
+            blur_px2: [0.0; 3],
             predicted: vec![None; n],
             previous: vec![None; n],
             unseen: vec![usize::MAX / 2; n],
@@ -369,7 +372,9 @@ impl Tracker {
                 cov: None,
             });
         }
-        let fit = self.model.fit_from_scratch_with(&observed, search)?;
+        let fit = self
+            .model
+            .fit_from_scratch_with(&observed, search, self.blur_px2)?;
         (fit.rms_px < 3.0 * MAX_FIT_RMS_PX).then_some(fit.state)
     }
 
@@ -537,7 +542,7 @@ impl Tracker {
             if reached < claimed.iter().flatten().count() {
                 let regrown = self
                     .model
-                    .fit_from_scratch_with(&claimed, Search::Quick)
+                    .fit_from_scratch_with(&claimed, Search::Quick, from.blur_px2)
                     .and_then(|seed| {
                         let mut o = claimed.clone();
                         self.fit_checked(&seed.state, &mut o).map(|f| (f, o))
@@ -800,6 +805,7 @@ impl Tracker {
             })
             .collect();
         self.previous = fitted_px;
+        self.blur_px2 = fit.state.blur_px2;
         self.state = Some(fit.state.clone());
         track
     }
