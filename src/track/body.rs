@@ -48,6 +48,8 @@ pub const COV_SIGMA: f64 = 1.0;
 /// Standard deviation of the prior on a frame's image blur, step from the start's
 /// (px²; see [`BodyState::blur_px2`]).
 pub const BLUR_PRIOR_PX2: f64 = 0.3;
+/// The same prior for a blur held where it is ([`FitSettings::blur`] off).
+const HELD_PX2: f64 = 1e-6;
 /// Variance a pixel's footprint adds to a blob's (px²).
 const PIXEL_VARIANCE: f64 = 1.0 / 12.0;
 
@@ -201,6 +203,10 @@ pub struct FitSettings {
     pub height_prior_m: Option<f64>,
     /// How the body rests on the floor.
     pub rest: Rest,
+    /// Whether the image blur is fitted too (else held at the start's): a fit from
+    /// scratch holds it, since on its way there a blur can stand in for a body not yet
+    /// in place.
+    pub blur: bool,
 }
 
 /// How widely a fresh start looks for other explanations of the same bands.
@@ -226,17 +232,27 @@ pub enum Rest {
 
 impl Default for FitSettings {
     fn default() -> Self {
-        FitSettings {
-            iterations: 12,
-            floor: true,
-            prior_scale: 1.0,
-            shape: true,
-            broyden: true,
-            height_prior_m: None,
-            rest: Rest::Facet,
-        }
+        DEFAULT_FIT
     }
 }
+
+/// [`FitSettings::default`]: a warm start from the previous frame.
+const DEFAULT_FIT: FitSettings = FitSettings {
+    iterations: 12,
+    floor: true,
+    prior_scale: 1.0,
+    shape: true,
+    broyden: true,
+    height_prior_m: None,
+    rest: Rest::Facet,
+    blur: true,
+};
+
+/// The default fit with the image blur held: a fresh start's polish and search.
+const HELD: FitSettings = FitSettings {
+    blur: false,
+    ..DEFAULT_FIT
+};
 
 impl FitSettings {
     /// For bending a straight start into place: no floor (a straight start pierces
@@ -250,6 +266,7 @@ impl FitSettings {
             broyden: true,
             height_prior_m: Some(0.03),
             rest: Rest::Facet,
+            blur: false,
         }
     }
 }
@@ -752,8 +769,10 @@ impl BodyModel {
                 PRIOR_SCALES[1]
             } else if k < 2 * n + 6 {
                 PRIOR_SCALES[2]
-            } else {
+            } else if settings.blur {
                 BLUR_PRIOR_PX2
+            } else {
+                HELD_PX2
             };
             r.push(x / (scale * settings.prior_scale));
         }
@@ -973,7 +992,7 @@ impl BodyModel {
             upto = (upto + 3).min(n);
         }
         // Final polish with everything, restarting the prior from the last fit.
-        let fit = self.fit(&state, observed, &FitSettings::default());
+        let fit = self.fit(&state, observed, &HELD);
         let fit = match search {
             Search::Full => {
                 let fit = self.best_mirror(fit, observed);
@@ -986,7 +1005,7 @@ impl BodyModel {
         let precise = FitSettings {
             broyden: false,
             iterations: 30,
-            ..FitSettings::default()
+            ..HELD
         };
         Some(self.fit(&fit.state, observed, &precise))
     }
@@ -1004,9 +1023,8 @@ impl BodyModel {
         start: &BodyState,
         observed: &[Option<BandObservation>],
     ) {
-        let settings = FitSettings::default();
-        let candidate = self.fit(start, observed, &settings);
-        let cost = self.cost(&candidate.state, observed, &settings);
+        let candidate = self.fit(start, observed, &HELD);
+        let cost = self.cost(&candidate.state, observed, &FitSettings::default());
         if cost < best.1 {
             *best = (candidate, cost);
         }
@@ -1152,6 +1170,7 @@ pub(crate) mod tests {
             joints,
             rotation: base.rotation,
             position: base.translation.vector,
+            blur_px2: [0.0; 3],
         };
         // Put the lowest skin point on the floor.
         let pose = state.pose(model.geometry);
@@ -1173,6 +1192,7 @@ pub(crate) mod tests {
             joints: state.joints.clone(),
             rotation: tilt * state.rotation,
             position: tilt * state.position,
+            blur_px2: state.blur_px2,
         };
         let pose = rested.pose(model.geometry);
         let heights = BodySamples::of(&pose).lowest_heights(&Vector3::z());
@@ -1247,6 +1267,59 @@ pub(crate) mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn fit_finds_the_image_blur_and_keeps_the_body_where_it_is() {
+        // The bands' blobs of a known body, each widened by a known blur (more across
+        // the image than down it, as 4:2:0 video makes them): fits from the true body
+        // with no blur find the blur, and the body stays where it was.
+        let blur = [1.0, 0.15, 0.2];
+        for tilt in [0.0, 30.0] {
+            let model = model(tilt);
+            let truth = resting_state(&model, &truth_state(&model));
+            let pose = truth.pose(model.geometry);
+            let observed: Vec<Option<BandObservation>> = (0..13)
+                .map(|i| {
+                    model.appearance(&pose, i).map(|a| BandObservation {
+                        centre: a.centre,
+                        cov: Some([a.cov[0] + blur[0], a.cov[1] + blur[1], a.cov[2] + blur[2]]),
+                    })
+                })
+                .collect();
+            let worst = |state: &BodyState| {
+                let fitted = state.pose(model.geometry);
+                (0..13)
+                    .map(|i| (model.band_point(&fitted, i) - model.band_point(&pose, i)).norm())
+                    .fold(0.0, f64::max)
+            };
+            // Frame after frame of the same image, each fit from the last as the
+            // tracker follows a body: the blur's prior lets it move 0.3 px² a frame.
+            let mut fit = model.fit(&truth, &observed, &FitSettings::default());
+            for _ in 0..15 {
+                fit = model.fit(&fit.state, &observed, &FitSettings::default());
+            }
+            #[allow(clippy::print_stderr)]
+            {
+                eprintln!(
+                    "tilt {tilt}: blur fitted {:.3?} (true {blur:?}), worst band error {:.2} mm",
+                    fit.state.blur_px2,
+                    worst(&fit.state) * 1e3,
+                );
+            }
+            for k in 0..3 {
+                assert!(
+                    (fit.state.blur_px2[k] - blur[k]).abs() < 0.05,
+                    "tilt {tilt}: blur {:?}",
+                    fit.state.blur_px2
+                );
+            }
+            assert!(
+                worst(&fit.state) < 1e-3,
+                "worst band error {} m",
+                worst(&fit.state)
+            );
         }
     }
 
