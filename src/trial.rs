@@ -8,6 +8,7 @@ use nalgebra::Point2;
 use crate::calibration::{self, FloorCalibration};
 use crate::config::{FloorLayout, RobotSpec};
 use crate::error::{Error, Result};
+use crate::track::body::BodyState;
 use crate::track::motion;
 use crate::track::{self, FrameTrack, TrackOptions, Tracker, VideoInfo};
 use crate::video::{self, Frame};
@@ -90,6 +91,42 @@ pub const VELOCITY_WINDOW_S: f64 = 0.5;
 /// The fewest frames the main job analyses: the smoothed velocity needs three.
 pub const MIN_FRAMES: usize = 3;
 
+/// Most bytes of pictures the clip's first frames may hold while they wait for the
+/// start-up look-back ([`look_back`]): 34 frames of 1280 × 720.
+pub const STARTUP_BYTES: usize = 96 << 20;
+
+/// A frame held back, its record and its fitted body.
+pub type Held = (Frame, FrameTrack, Option<BodyState>);
+
+/// The start-up look-back: the clip's first frames, fitted again backwards, each from
+/// the body of the frame after it (as revised), where that explains the frame about
+/// as well or better ([`Tracker::refit_from`], [`track::LOOK_BACK_MARGIN`]). The first frame's fresh start has no history to go by
+/// and can land in the wrong one of two shapes that look alike; the track then
+/// follows that shape until an audit (a fresh start every
+/// [`track::AUDIT_INTERVAL`] frames) finds the right one, and the first gait cycle
+/// starts on the first frame.
+pub fn look_back(tracker: &Tracker, mut held: Vec<Held>) -> Vec<(Frame, FrameTrack)> {
+    // The backward track: from the last frame's body, each frame's fit from the next
+    // one's, kept going whichever record a frame keeps.
+    let mut next = held.last().and_then(|h| h.2.clone());
+    for k in (0..held.len().saturating_sub(1)).rev() {
+        let (frame, track, state) = &mut held[k];
+        let refit = next
+            .as_ref()
+            .and_then(|from| tracker.refit_from(frame, track, from, track::LOOK_BACK_MARGIN));
+        match refit {
+            Some(refit) => {
+                if let Some(better) = refit.record {
+                    *track = better;
+                }
+                next = Some(refit.state);
+            }
+            None => next = state.clone().or(next),
+        }
+    }
+    held.into_iter().map(|(f, t, _)| (f, t)).collect()
+}
+
 impl Trial {
     /// Share of band positions that were detected (not interpolated, not missing).
     pub fn detected_fraction(&self) -> f64 {
@@ -149,8 +186,11 @@ pub fn run(
         calibrated = Some(setup(&frame)?);
     }
     let mut frames = Vec::new();
-    // A doubtful frame waits one frame (its picture kept) to be fitted again from
-    // the next frame's state ([`Tracker::revisit`]) before it is reported.
+    // The clip's first frames wait for the start-up look-back (up to the first audit,
+    // or STARTUP_BYTES of pictures); after them, a doubtful frame waits one frame
+    // (its picture kept) to be fitted again from the next frame's state
+    // ([`Tracker::revisit`]) before it is reported.
+    let mut startup: Option<Vec<Held>> = Some(Vec::new());
     let mut pending: Option<(Frame, FrameTrack)> = None;
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
         if calibrated.is_none() {
@@ -169,6 +209,17 @@ pub fn run(
             });
         }
         let tracked = tracker.process(frame, index, t);
+        if let Some(held) = startup.as_mut() {
+            held.push((frame.clone(), tracked, tracker.state().cloned()));
+            let audited = held.len() > 1 && index % track::AUDIT_INTERVAL == 0;
+            if audited || (held.len() + 1) * frame.bgr.len() > STARTUP_BYTES {
+                for (earlier, track) in look_back(tracker, startup.take().unwrap_or_default()) {
+                    on_frame(&earlier, &track, info, calibration)?;
+                    frames.push(track);
+                }
+            }
+            return Ok(());
+        }
         if let Some((earlier, track)) = pending.take() {
             let track = tracker.revisit(&earlier, &track).unwrap_or(track);
             on_frame(&earlier, &track, info, calibration)?;
@@ -182,6 +233,12 @@ pub fn run(
         }
         Ok(())
     })?;
+    if let (Some(held), Some((calibration, tracker))) = (startup, calibrated.as_ref()) {
+        for (earlier, track) in look_back(tracker, held) {
+            on_frame(&earlier, &track, &info, calibration)?;
+            frames.push(track);
+        }
+    }
     if let (Some((earlier, track)), Some((calibration, _))) = (pending, calibrated.as_ref()) {
         on_frame(&earlier, &track, &info, calibration)?;
         frames.push(track);

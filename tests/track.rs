@@ -184,6 +184,62 @@ fn samples_match_their_truth() -> TestResult {
 /// helical-rolling sample, the first frame recovered that way puts every band within
 /// 1 cm (the sample's unit) of its true floor position, and a record that is already
 /// better than the new fit is left alone.
+/// The start-up look-back fits the clip's first frames again backwards, each from the
+/// body of the frame after it: a first frame whose fresh start failed is found again
+/// from a later body, through a frame between that keeps its own record (the backward
+/// track goes on from its refit).
+#[test]
+fn the_first_frames_are_fitted_again_backwards_from_a_later_body() -> TestResult {
+    let dir = repo_path("samples/helical-rolling");
+    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
+    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+    let video = dir.join("video.mp4");
+    let first = read_frame(&video, 0)?;
+    let calibration = srs_track::calibration::calibrate(&first, &layout)?;
+    let mut tracker = Tracker::new(&robot, &calibration, layout.units.metres())?;
+    let mut held: Vec<trial::Held> = Vec::new();
+    for k in 0..4u64 {
+        let frame = read_frame(&video, k)?;
+        let track = tracker.process(&frame, k, k as f64 / 30.0);
+        held.push((frame, track, tracker.state().cloned()));
+    }
+    // Frame 0 as if its fresh start had found nothing; frame 1 explained perfectly.
+    held[0].1 = FrameTrack {
+        bands: vec![None; held[0].1.bands.len()],
+        centroid: None,
+        contacts: None,
+        joints: None,
+        fit_rms_px: None,
+        tipping: false,
+        ..held[0].1.clone()
+    };
+    held[0].2 = None;
+    held[1].1.fit_rms_px = Some(0.0);
+    let kept = held[1].1.clone();
+    let out = trial::look_back(&tracker, held);
+    assert_eq!(out.len(), 4);
+    assert_eq!(
+        out[1].1.fit_rms_px, kept.fit_rms_px,
+        "frame 1's record replaced"
+    );
+    let again = &out[0].1;
+    assert_eq!((again.frame, again.time_s), (0, 0.0));
+    let mut truth: HashMap<usize, [f64; 2]> = HashMap::new();
+    for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
+        let row = row?;
+        if row[0].parse::<u64>()? == 0 {
+            truth.insert(row[2].parse()?, [row[3].parse()?, row[4].parse()?]);
+        }
+    }
+    for (i, band) in again.bands.iter().enumerate() {
+        let band = band.as_ref().ok_or("a band left out")?;
+        let t = truth.get(&i).ok_or("no truth")?;
+        let error = (band.floor.x - t[0]).hypot(band.floor.y - t[1]);
+        assert!(error < 1.0, "band {i}: {error:.2} cm from the truth");
+    }
+    Ok(())
+}
+
 #[test]
 fn a_lost_frame_is_found_again_from_the_next_one() -> TestResult {
     let dir = repo_path("samples/helical-rolling");

@@ -1308,9 +1308,9 @@ pub(crate) mod tests {
                     worst(&fit.state) * 1e3,
                 );
             }
-            for k in 0..3 {
+            for (found, truth) in fit.state.blur_px2.iter().zip(blur) {
                 assert!(
-                    (fit.state.blur_px2[k] - blur[k]).abs() < 0.05,
+                    (found - truth).abs() < 0.05,
                     "tilt {tilt}: blur {:?}",
                     fit.state.blur_px2
                 );
