@@ -184,6 +184,24 @@ fn samples_match_their_truth() -> TestResult {
 /// helical-rolling sample, the first frame recovered that way puts every band within
 /// 1 cm (the sample's unit) of its true floor position, and a record that is already
 /// better than the new fit is left alone.
+/// Every band of `record` (frame 0 of the trial in `dir`) is within 1 cm of its truth.
+fn every_band_within_a_cm_of_frame_0s_truth(dir: &Path, record: &FrameTrack) -> TestResult {
+    let mut truth: HashMap<usize, [f64; 2]> = HashMap::new();
+    for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
+        let row = row?;
+        if row[0].parse::<u64>()? == 0 {
+            truth.insert(row[2].parse()?, [row[3].parse()?, row[4].parse()?]);
+        }
+    }
+    for (i, band) in record.bands.iter().enumerate() {
+        let band = band.as_ref().ok_or("a band left out")?;
+        let t = truth.get(&i).ok_or("no truth")?;
+        let error = (band.floor.x - t[0]).hypot(band.floor.y - t[1]);
+        assert!(error < 1.0, "band {i}: {error:.2} cm from the truth");
+    }
+    Ok(())
+}
+
 /// The start-up look-back fits the clip's first frames again backwards, each from the
 /// body of the frame after it: a first frame whose fresh start failed is found again
 /// from a later body, through a frame between that keeps its own record (the backward
@@ -224,19 +242,7 @@ fn the_first_frames_are_fitted_again_backwards_from_a_later_body() -> TestResult
     );
     let again = &out[0].1;
     assert_eq!((again.frame, again.time_s), (0, 0.0));
-    let mut truth: HashMap<usize, [f64; 2]> = HashMap::new();
-    for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
-        let row = row?;
-        if row[0].parse::<u64>()? == 0 {
-            truth.insert(row[2].parse()?, [row[3].parse()?, row[4].parse()?]);
-        }
-    }
-    for (i, band) in again.bands.iter().enumerate() {
-        let band = band.as_ref().ok_or("a band left out")?;
-        let t = truth.get(&i).ok_or("no truth")?;
-        let error = (band.floor.x - t[0]).hypot(band.floor.y - t[1]);
-        assert!(error < 1.0, "band {i}: {error:.2} cm from the truth");
-    }
+    every_band_within_a_cm_of_frame_0s_truth(&dir, again)?;
     Ok(())
 }
 
@@ -265,19 +271,7 @@ fn a_lost_frame_is_found_again_from_the_next_one() -> TestResult {
         .revisit(&first, &lost)
         .ok_or("frame 0 not found again")?;
     assert_eq!((again.frame, again.time_s), (0, 0.0));
-    let mut truth: HashMap<usize, [f64; 2]> = HashMap::new();
-    for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
-        let row = row?;
-        if row[0].parse::<u64>()? == 0 {
-            truth.insert(row[2].parse()?, [row[3].parse()?, row[4].parse()?]);
-        }
-    }
-    for (i, band) in again.bands.iter().enumerate() {
-        let band = band.as_ref().ok_or("a band left out")?;
-        let t = truth.get(&i).ok_or("no truth")?;
-        let error = (band.floor.x - t[0]).hypot(band.floor.y - t[1]);
-        assert!(error < 1.0, "band {i}: {error:.2} cm from the truth");
-    }
+    every_band_within_a_cm_of_frame_0s_truth(&dir, &again)?;
     // A record that explains the frame perfectly is not replaced.
     let perfect = FrameTrack {
         fit_rms_px: Some(0.0),
