@@ -104,7 +104,8 @@ pub type Held = (Frame, FrameTrack, Option<BodyState>);
 /// and can land in the wrong one of two shapes that look alike; the track then
 /// follows that shape until an audit (a fresh start every
 /// [`track::AUDIT_INTERVAL`] frames) finds the right one, and the first gait cycle
-/// starts on the first frame.
+/// starts on the first frame. Run only where the tracker started over after the
+/// first frame (without that, the last frame's body is the first one's, followed).
 pub fn look_back(tracker: &Tracker, mut held: Vec<Held>) -> Vec<(Frame, FrameTrack)> {
     // The backward track: from the last frame's body, each frame's fit from the next
     // one's, kept going whichever record a frame keeps.
@@ -191,6 +192,17 @@ pub fn run(
     // (its picture kept) to be fitted again from the next frame's state
     // ([`Tracker::revisit`]) before it is reported.
     let mut startup: Option<Vec<Held>> = Some(Vec::new());
+    // The tracker's restarts after the first frame: without one in the start-up
+    // frames, the last of them follows the first one's shape, and fitting them again
+    // from it would find the same.
+    let mut restarts_at_first: Option<usize> = None;
+    let release = |tracker: &Tracker, held: Vec<Held>, first: Option<usize>| {
+        if first.is_some_and(|first| tracker.restarts > first) {
+            look_back(tracker, held)
+        } else {
+            held.into_iter().map(|(f, t, _)| (f, t)).collect()
+        }
+    };
     let mut pending: Option<(Frame, FrameTrack)> = None;
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
         if calibrated.is_none() {
@@ -210,10 +222,12 @@ pub fn run(
         }
         let tracked = tracker.process(frame, index, t);
         if let Some(held) = startup.as_mut() {
+            restarts_at_first.get_or_insert(tracker.restarts);
             held.push((frame.clone(), tracked, tracker.state().cloned()));
             let audited = held.len() > 1 && index % track::AUDIT_INTERVAL == 0;
             if audited || (held.len() + 1) * frame.bgr.len() > STARTUP_BYTES {
-                for (earlier, track) in look_back(tracker, startup.take().unwrap_or_default()) {
+                let held = startup.take().unwrap_or_default();
+                for (earlier, track) in release(tracker, held, restarts_at_first) {
                     on_frame(&earlier, &track, info, calibration)?;
                     frames.push(track);
                 }
@@ -234,7 +248,7 @@ pub fn run(
         Ok(())
     })?;
     if let (Some(held), Some((calibration, tracker))) = (startup, calibrated.as_ref()) {
-        for (earlier, track) in look_back(tracker, held) {
+        for (earlier, track) in release(tracker, held, restarts_at_first) {
             on_frame(&earlier, &track, &info, calibration)?;
             frames.push(track);
         }

@@ -388,7 +388,26 @@ pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64
     None
 }
 
+/// The prior's standard deviation for parameter `k` of a state of `n` sections
+/// (joints, position, rotation, blur), in the parameter's units.
+fn prior_sigma(k: usize, n: usize, settings: &FitSettings) -> f64 {
+    let scale = if k < 2 * n {
+        PRIOR_SCALES[0]
+    } else if k < 2 * n + 3 {
+        PRIOR_SCALES[1]
+    } else if k < 2 * n + 6 {
+        PRIOR_SCALES[2]
+    } else if settings.blur {
+        BLUR_PRIOR_PX2
+    } else {
+        HELD_PX2
+    };
+    scale * settings.prior_scale
+}
+
 /// Levenberg–Marquardt on `eval` from x = 0; the solution and the iterations used.
+/// `known` gives the Jacobian's columns that do not change with x (parameters that
+/// enter the residuals linearly), which are then not differenced.
 ///
 /// The Jacobian is computed by forward differences (the last six parameters, a
 /// rotation vector and the blur, get a larger step) once, then kept up to date by
@@ -399,10 +418,15 @@ fn minimise(
     eval: impl Fn(&DVector<f64>) -> DVector<f64>,
     max_iterations: usize,
     broyden: bool,
+    known: &[(usize, DVector<f64>)],
 ) -> (DVector<f64>, usize) {
     let numeric = |x: &DVector<f64>, r: &DVector<f64>| {
         let mut jac = DMatrix::zeros(r.len(), m);
         for k in 0..m {
+            if let Some((_, column)) = known.iter().find(|(j, _)| *j == k) {
+                jac.set_column(k, column);
+                continue;
+            }
             let h = if k + 6 < m { 1e-7 } else { 1e-6 };
             let mut xk = x.clone();
             xk[k] += h;
@@ -763,20 +787,52 @@ impl BodyModel {
         }
         let n = state.joints.len();
         for (k, x) in step.iter().enumerate() {
-            let scale = if k < 2 * n {
-                PRIOR_SCALES[0]
-            } else if k < 2 * n + 3 {
-                PRIOR_SCALES[1]
-            } else if k < 2 * n + 6 {
-                PRIOR_SCALES[2]
-            } else if settings.blur {
-                BLUR_PRIOR_PX2
-            } else {
-                HELD_PX2
-            };
-            r.push(x / (scale * settings.prior_scale));
+            r.push(x / prior_sigma(k, n, settings));
         }
         DVector::from_vec(r)
+    }
+
+    /// The columns of [`BodyModel::residuals`]' Jacobian for the blur, which enters
+    /// them linearly: `1/COV_SIGMA` in each band's covariance entries (`√2/COV_SIGMA`
+    /// in the cross term), and its prior; in the residuals' order.
+    fn blur_columns(
+        &self,
+        state: &BodyState,
+        observed: &[Option<BandObservation>],
+        settings: &FitSettings,
+    ) -> Vec<(usize, DVector<f64>)> {
+        let n = state.joints.len();
+        let p = 2 * n + 6;
+        let mut rows: Vec<[f64; 3]> = Vec::new();
+        for obs in observed.iter().flatten() {
+            rows.extend([[0.0; 3]; 2]);
+            if obs.cov.is_some() && settings.shape {
+                rows.push([1.0 / COV_SIGMA, 0.0, 0.0]);
+                rows.push([0.0, std::f64::consts::SQRT_2 / COV_SIGMA, 0.0]);
+                rows.push([0.0, 0.0, 1.0 / COV_SIGMA]);
+            }
+        }
+        if settings.height_prior_m.is_some() {
+            rows.extend(observed.iter().flatten().map(|_| [0.0; 3]));
+        }
+        if settings.floor {
+            rows.extend((0..=self.floor_s.len()).map(|_| [0.0; 3]));
+        }
+        for k in 0..state.params() {
+            let mut row = [0.0; 3];
+            if k >= p {
+                row[k - p] = 1.0 / prior_sigma(k, n, settings);
+            }
+            rows.push(row);
+        }
+        (0..3)
+            .map(|j| {
+                (
+                    p + j,
+                    DVector::from_iterator(rows.len(), rows.iter().map(|r| r[j])),
+                )
+            })
+            .collect()
     }
 
     /// Fits the body to `observed` band centres (one entry per band, `None` where not
@@ -788,7 +844,14 @@ impl BodyModel {
         settings: &FitSettings,
     ) -> BodyFit {
         let eval = |x: &DVector<f64>| self.residuals(&start.stepped(x), x, observed, settings);
-        let (x, iterations) = minimise(start.params(), eval, settings.iterations, settings.broyden);
+        let known = self.blur_columns(start, observed, settings);
+        let (x, iterations) = minimise(
+            start.params(),
+            eval,
+            settings.iterations,
+            settings.broyden,
+            &known,
+        );
         let state = start.stepped(&x);
         let pose = state.pose(self.geometry);
         let residuals_px: Vec<Option<f64>> = observed
@@ -848,7 +911,7 @@ impl BodyModel {
                     .collect();
                 DVector::from_vec(r)
             };
-            state = from.stepped(&minimise(from.params(), eval, 200, false).0);
+            state = from.stepped(&minimise(from.params(), eval, 200, false, &[]).0);
             if upto == targets.len() {
                 return state;
             }
@@ -1266,6 +1329,43 @@ pub(crate) mod tests {
                         "band {i}: {a:?} {b:?}"
                     );
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_blur_columns_are_the_residuals_derivatives() {
+        // The blur's Jacobian columns, given in closed form, against differences of
+        // the residuals themselves, for each kind of fit.
+        let model = model(30.0);
+        let truth = resting_state(&model, &truth_state(&model));
+        let pose = truth.pose(model.geometry);
+        let observed: Vec<Option<BandObservation>> = (0..13)
+            .map(|i| {
+                let a = model.appearance(&pose, i)?;
+                Some(BandObservation {
+                    centre: a.centre,
+                    // One band without a trusted shape.
+                    cov: (i != 5).then_some(a.cov),
+                })
+            })
+            .collect();
+        for settings in [FitSettings::default(), FitSettings::from_scratch(), HELD] {
+            let m = truth.params();
+            let eval =
+                |x: &DVector<f64>| model.residuals(&truth.stepped(x), x, &observed, &settings);
+            let r0 = eval(&DVector::zeros(m));
+            for (k, column) in model.blur_columns(&truth, &observed, &settings) {
+                let h = 1e-3;
+                let mut x = DVector::zeros(m);
+                x[k] = h;
+                let numeric = (eval(&x) - &r0) / h;
+                assert_eq!(numeric.len(), column.len());
+                let worst = (numeric - &column).abs().max();
+                assert!(
+                    worst < 1e-6 * column.abs().max(),
+                    "parameter {k}: off by {worst}"
+                );
             }
         }
     }
