@@ -8,7 +8,6 @@ use nalgebra::Point2;
 use crate::calibration::{self, FloorCalibration};
 use crate::config::{FloorLayout, RobotSpec};
 use crate::error::{Error, Result};
-use crate::track::body::BodyState;
 use crate::track::motion;
 use crate::track::{self, FrameTrack, TrackOptions, Tracker, VideoInfo};
 use crate::video::{self, Frame};
@@ -95,37 +94,37 @@ pub const MIN_FRAMES: usize = 3;
 /// start-up look-back ([`look_back`]): 34 frames of 1280 × 720.
 pub const STARTUP_BYTES: usize = 96 << 20;
 
-/// A frame held back, its record and its fitted body.
-pub type Held = (Frame, FrameTrack, Option<BodyState>);
+/// A frame held back and its record.
+pub type Held = (Frame, FrameTrack);
 
-/// The start-up look-back: the clip's first frames, fitted again backwards, each from
-/// the body of the frame after it (as revised), where that explains the frame about
-/// as well or better ([`Tracker::refit_from`], [`track::LOOK_BACK_MARGIN`]). The first frame's fresh start has no history to go by
-/// and can land in the wrong one of two shapes that look alike; the track then
-/// follows that shape until an audit (a fresh start every
-/// [`track::AUDIT_INTERVAL`] frames) finds the right one, and the first gait cycle
-/// starts on the first frame. Run only where the tracker started over after the
-/// first frame (without that, the last frame's body is the first one's, followed).
-pub fn look_back(tracker: &Tracker, mut held: Vec<Held>) -> Vec<(Frame, FrameTrack)> {
-    // The backward track: from the last frame's body, each frame's fit from the next
-    // one's, kept going whichever record a frame keeps.
-    let mut next = held.last().and_then(|h| h.2.clone());
-    for k in (0..held.len().saturating_sub(1)).rev() {
-        let (frame, track, state) = &mut held[k];
-        let refit = next
-            .as_ref()
-            .and_then(|from| tracker.refit_from(frame, track, from, track::LOOK_BACK_MARGIN));
-        match refit {
-            Some(refit) => {
-                if let Some(better) = refit.record {
-                    *track = better;
-                }
-                next = Some(refit.state);
+/// The start-up look-back: the clip's first frames, `held`, tracked again backwards
+/// from the body of the last of them, the `tracker`'s now (a copy of the tracker
+/// going back in time, fresh starts and all); a frame's backward record replaces its first one where it explains the
+/// frame as well within [`track::LOOK_BACK_MARGIN`] or better. The first frame's
+/// fresh start has no history to go by and can land in the wrong one of two shapes
+/// that look alike, or lose a fast tip; the track then follows that until an audit
+/// (a fresh start every [`track::AUDIT_INTERVAL`] frames) finds the right one, and
+/// the first gait cycle starts on the first frame. Run only where the tracker started
+/// over after the first frame (without that, the last frame's body is the first
+/// one's, followed).
+pub fn look_back(tracker: &Tracker, mut held: Vec<Held>) -> Vec<Held> {
+    if let Some(anchor) = tracker.state().filter(|_| !held.is_empty()) {
+        let mut backward = tracker.clone();
+        backward.resume_from(anchor.clone());
+        for k in (0..held.len() - 1).rev() {
+            let (frame, track) = &mut held[k];
+            let again = backward.process(frame, track.frame, track.time_s);
+            let better = match (track::record_score(&again), track::record_score(track)) {
+                (Some(a), Some(b)) => a < b + track::LOOK_BACK_MARGIN,
+                (Some(_), None) => true,
+                (None, _) => false,
+            };
+            if better {
+                *track = again;
             }
-            None => next = state.clone().or(next),
         }
     }
-    held.into_iter().map(|(f, t, _)| (f, t)).collect()
+    held
 }
 
 impl Trial {
@@ -200,7 +199,7 @@ pub fn run(
         if first.is_some_and(|first| tracker.restarts > first) {
             look_back(tracker, held)
         } else {
-            held.into_iter().map(|(f, t, _)| (f, t)).collect()
+            held
         }
     };
     let mut pending: Option<(Frame, FrameTrack)> = None;
@@ -223,7 +222,7 @@ pub fn run(
         let tracked = tracker.process(frame, index, t);
         if let Some(held) = startup.as_mut() {
             restarts_at_first.get_or_insert(tracker.restarts);
-            held.push((frame.clone(), tracked, tracker.state().cloned()));
+            held.push((frame.clone(), tracked));
             let audited = held.len() > 1 && index % track::AUDIT_INTERVAL == 0;
             if audited || (held.len() + 1) * frame.bgr.len() > STARTUP_BYTES {
                 let held = startup.take().unwrap_or_default();

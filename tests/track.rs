@@ -202,12 +202,11 @@ fn every_band_within_a_cm_of_frame_0s_truth(dir: &Path, record: &FrameTrack) -> 
     Ok(())
 }
 
-/// The start-up look-back fits the clip's first frames again backwards, each from the
-/// body of the frame after it: a first frame whose fresh start failed is found again
-/// from a later body, through a frame between that keeps its own record (the backward
-/// track goes on from its refit).
+/// The start-up look-back tracks the clip's first frames again backwards from the last
+/// one's body: a first frame whose fresh start failed is found again, and a frame
+/// between that its first record explains better keeps it.
 #[test]
-fn the_first_frames_are_fitted_again_backwards_from_a_later_body() -> TestResult {
+fn the_first_frames_are_tracked_again_backwards_from_a_later_body() -> TestResult {
     let dir = repo_path("samples/helical-rolling");
     let layout = FloorLayout::load(&dir.join("floor.toml"))?;
     let robot = RobotSpec::load(&dir.join("robot.toml"))?;
@@ -219,7 +218,7 @@ fn the_first_frames_are_fitted_again_backwards_from_a_later_body() -> TestResult
     for k in 0..4u64 {
         let frame = read_frame(&video, k)?;
         let track = tracker.process(&frame, k, k as f64 / 30.0);
-        held.push((frame, track, tracker.state().cloned()));
+        held.push((frame, track));
     }
     // Frame 0 as if its fresh start had found nothing; frame 1 explained perfectly.
     held[0].1 = FrameTrack {
@@ -231,7 +230,6 @@ fn the_first_frames_are_fitted_again_backwards_from_a_later_body() -> TestResult
         tipping: false,
         ..held[0].1.clone()
     };
-    held[0].2 = None;
     held[1].1.fit_rms_px = Some(0.0);
     let kept = held[1].1.clone();
     let out = trial::look_back(&tracker, held);

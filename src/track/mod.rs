@@ -106,16 +106,8 @@ pub struct FrameTrack {
     pub tipping: bool,
 }
 
-/// A frame fitted again from a neighbouring frame's body ([`Tracker::refit_from`]).
-#[derive(Debug, Clone)]
-pub struct Refit {
-    /// The new record, where it explains the frame well enough to replace the old.
-    pub record: Option<FrameTrack>,
-    /// The body fitted.
-    pub state: BodyState,
-}
-
 /// Follows the bands from frame to frame.
+#[derive(Clone)]
 pub struct Tracker {
     model: BodyModel,
     table: ColourTable,
@@ -142,10 +134,10 @@ impl std::fmt::Debug for Tracker {
     }
 }
 
-/// How much worse (in [`score`] units) a start-up frame's refit from the frame after
-/// it may explain that frame and still replace its first record (the start-up
-/// look-back in `trial.rs`): 0.02 is an RMS of 0.30 px against 0.33 px, no band more
-/// left out. Two shapes a single view cannot tell apart explain a frame within
+/// How much worse (in [`score`] units: squared RMS px, plus 4/13 per band left
+/// unexplained) a start-up frame's record from the backward track may explain that
+/// frame and still replace its first record (the start-up look-back in `trial.rs`):
+/// 0.02 is an RMS of 0.30 px against 0.33 px, no band more left out. Two shapes a single view cannot tell apart explain a frame within
 /// this of each other; the one continuous with a later, audited frame is then the
 /// better guess than the one the first frame's fresh start fell into.
 pub const LOOK_BACK_MARGIN: f64 = 0.02;
@@ -168,6 +160,21 @@ fn score((fit, observed): &(BodyFit, Vec<Option<BandObservation>>)) -> f64 {
 /// [`score`] of a fit of `rms_px` that leaves `missing` of `bands` unexplained.
 fn score_of(rms_px: f64, missing: usize, bands: usize) -> f64 {
     rms_px * rms_px + 4.0 * missing as f64 / bands.max(1) as f64
+}
+
+/// [`score`] of a frame's record (its bands not detected count as unexplained);
+/// `None` for a frame where the body was not found.
+pub fn record_score(record: &FrameTrack) -> Option<f64> {
+    let n = record.bands.len();
+    record.fit_rms_px.map(|rms| {
+        let detected = record
+            .bands
+            .iter()
+            .flatten()
+            .filter(|b| b.status == BandStatus::Detected)
+            .count();
+        score_of(rms, n - detected, n)
+    })
 }
 
 /// The bands' colours of `robot`: `(band colour, first colour)`.
@@ -898,59 +905,43 @@ impl Tracker {
     /// returned where it explains the frame better ([`score`]: bands left
     /// unexplained count against it); the tracker's own state is not changed.
     pub fn revisit(&self, frame: &Frame, earlier: &FrameTrack) -> Option<FrameTrack> {
-        let state = self.state.as_ref()?;
-        self.refit_from(frame, earlier, state, 0.0)
-            .and_then(|refit| refit.record)
-    }
-
-    /// [`Tracker::revisit`] from any `state` of a neighbouring frame: the body fitted
-    /// from there (`None` if the bands are not found from it), and a new record where
-    /// that body explains `frame` better than `earlier` does, or worse by less than
-    /// `margin` ([`score`] units: squared RMS px, plus 4/13 per band left
-    /// unexplained).
-    pub fn refit_from(
-        &self,
-        frame: &Frame,
-        earlier: &FrameTrack,
-        state: &BodyState,
-        margin: f64,
-    ) -> Option<Refit> {
         let n = self.model.band_s.len();
+        let state = self.state.as_ref()?;
         let again = self.follow_from(frame, state, &self.predicted_bands(state))?;
-        let before = earlier.fit_rms_px.map(|rms| {
-            let detected = earlier
-                .bands
-                .iter()
-                .flatten()
-                .filter(|b| b.status == BandStatus::Detected)
-                .count();
-            score_of(rms, n - detected, n)
-        });
-        let record = before.is_none_or(|b| score(&again) < b + margin).then(|| {
-            // Bands bridged as before: those the earlier record kept, or found now.
-            let kept: Vec<bool> = (0..n)
-                .map(|i| {
-                    again.1[i].is_some() || earlier.bands[i].is_some() || earlier.centroid.is_none()
-                })
-                .collect();
-            self.frame_track(
-                &again.0,
-                &again.1,
-                &self.predicted_bands(&again.0.state),
-                &kept,
-                earlier.frame,
-                earlier.time_s,
-            )
-        });
-        Some(Refit {
-            record,
-            state: again.0.state,
-        })
+        if record_score(earlier).is_some_and(|b| score(&again) >= b) {
+            return None;
+        }
+        // Bands bridged as before: those the earlier record kept, or found now.
+        let kept: Vec<bool> = (0..n)
+            .map(|i| {
+                again.1[i].is_some() || earlier.bands[i].is_some() || earlier.centroid.is_none()
+            })
+            .collect();
+        Some(self.frame_track(
+            &again.0,
+            &again.1,
+            &self.predicted_bands(&again.0.state),
+            &kept,
+            earlier.frame,
+            earlier.time_s,
+        ))
     }
 
     /// The body fitted to the last frame processed (`None` while lost).
     pub fn state(&self) -> Option<&BodyState> {
         self.state.as_ref()
+    }
+
+    /// Goes on from `state` as if it had just been fitted to a frame with every band
+    /// seen (to track a stretch of frames again from a known body, e.g. backwards).
+    pub fn resume_from(&mut self, state: BodyState) {
+        let n = self.model.band_s.len();
+        self.predicted = self.predicted_bands(&state);
+        self.previous = vec![None; n];
+        self.unseen = vec![0; n];
+        self.last_attempt = None;
+        self.blur_px2 = state.blur_px2;
+        self.state = Some(state);
     }
 }
 
