@@ -388,6 +388,11 @@ pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64
     None
 }
 
+/// A step that lowers a fit's cost by less than this share of it has converged: a fit
+/// crawling along a valley of the floor's piecewise-linear hull took dozens of
+/// full-Jacobian steps for a tenth of a percent of its cost.
+const NEGLIGIBLE_GAIN: f64 = 1e-4;
+
 /// The prior's standard deviation for parameter `k` of a state of `n` sections
 /// (joints, position, rotation, blur), in the parameter's units.
 fn prior_sigma(k: usize, n: usize, settings: &FitSettings) -> f64 {
@@ -406,6 +411,8 @@ fn prior_sigma(k: usize, n: usize, settings: &FitSettings) -> f64 {
 }
 
 /// Levenberg–Marquardt on `eval` from x = 0; the solution and the iterations used.
+/// It stops when a step gains less than [`NEGLIGIBLE_GAIN`] of the cost, or after
+/// `max_iterations`.
 /// `known` gives the Jacobian's columns that do not change with x (parameters that
 /// enter the residuals linearly), which are then not differenced.
 ///
@@ -473,6 +480,9 @@ fn minimise(
             Some((gain, delta, r_new, previous)) => {
                 let dd = delta.norm_squared();
                 r = r_new;
+                if gain < NEGLIGIBLE_GAIN * cost || cost < 1e-12 || dd.sqrt() < 1e-10 {
+                    break;
+                }
                 if broyden {
                     // Broyden: J += (Δr − J·Δx)·Δxᵀ / |Δx|².
                     if dd > 0.0 {
@@ -482,9 +492,6 @@ fn minimise(
                     fresh = false;
                 } else {
                     jac = numeric(&x, &r);
-                }
-                if gain < 1e-6 * cost || cost < 1e-12 || dd.sqrt() < 1e-10 {
-                    break;
                 }
             }
             None if !fresh => {
