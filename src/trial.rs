@@ -99,8 +99,9 @@ pub type Held = (Frame, FrameTrack);
 
 /// The start-up look-back: the clip's first frames, `held`, tracked again backwards
 /// from the body of the last of them, the `tracker`'s now (a copy of the tracker
-/// going back in time, fresh starts and all); a frame's backward record replaces its first one where it explains the
-/// frame as well within [`track::LOOK_BACK_MARGIN`] or better. The first frame's
+/// going back in time, fresh starts and all); a frame's backward record replaces its
+/// first one where it explains the frame as well within [`track::LOOK_BACK_MARGIN`]
+/// or better. The first frame's
 /// fresh start has no history to go by and can land in the wrong one of two shapes
 /// that look alike, or lose a fast tip; the track then follows that until an audit
 /// (a fresh start every [`track::AUDIT_INTERVAL`] frames) finds the right one, and

@@ -412,14 +412,14 @@ fn prior_sigma(k: usize, n: usize, settings: &FitSettings) -> f64 {
 
 /// Levenberg–Marquardt on `eval` from x = 0; the solution and the iterations used.
 /// It stops when a step gains less than [`NEGLIGIBLE_GAIN`] of the cost, or after
-/// `max_iterations`.
-/// `known` gives the Jacobian's columns that do not change with x (parameters that
-/// enter the residuals linearly), which are then not differenced.
+/// `max_iterations`. `known` gives the Jacobian's columns that do not change with x
+/// (parameters that enter the residuals linearly), which are then not differenced.
 ///
 /// The Jacobian is computed by forward differences (the last six parameters, a
 /// rotation vector and the blur, get a larger step) once, then kept up to date by
-/// Broyden's rank-one update after every accepted step (one evaluation per iteration instead of
-/// one per parameter); it is recomputed in full only when a step fails.
+/// Broyden's rank-one update after every accepted step (one evaluation per iteration
+/// instead of one per parameter); it is recomputed in full only when a step fails
+/// (with `broyden` off, after every step).
 fn minimise(
     m: usize,
     eval: impl Fn(&DVector<f64>) -> DVector<f64>,

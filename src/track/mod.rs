@@ -137,9 +137,10 @@ impl std::fmt::Debug for Tracker {
 /// How much worse (in [`score`] units: squared RMS px, plus 4/13 per band left
 /// unexplained) a start-up frame's record from the backward track may explain that
 /// frame and still replace its first record (the start-up look-back in `trial.rs`):
-/// 0.02 is an RMS of 0.30 px against 0.33 px, no band more left out. Two shapes a single view cannot tell apart explain a frame within
-/// this of each other; the one continuous with a later, audited frame is then the
-/// better guess than the one the first frame's fresh start fell into.
+/// 0.02 is an RMS of 0.30 px against 0.33 px, no band more left out. Two shapes a
+/// single view cannot tell apart explain a frame within this of each other; the one
+/// continuous with a later, audited frame is then the better guess than the one the
+/// first frame's fresh start fell into.
 pub const LOOK_BACK_MARGIN: f64 = 0.02;
 
 /// F ratio a tipping body must reach over one at rest.
