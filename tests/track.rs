@@ -184,6 +184,30 @@ fn samples_match_their_truth() -> TestResult {
 /// helical-rolling sample, the first frame recovered that way puts every band within
 /// 1 cm (the sample's unit) of its true floor position, and a record that is already
 /// better than the new fit is left alone.
+/// The helical-rolling sample's folder and a tracker calibrated on its first frame.
+fn helical_sample_tracker() -> Result<(std::path::PathBuf, Tracker), Box<dyn std::error::Error>> {
+    let dir = repo_path("samples/helical-rolling");
+    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
+    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+    let first = read_frame(&dir.join("video.mp4"), 0)?;
+    let calibration = srs_track::calibration::calibrate(&first, &layout)?;
+    let tracker = Tracker::new(&robot, &calibration, layout.units.metres())?;
+    Ok((dir, tracker))
+}
+
+/// `record` as if the body had not been found in its frame.
+fn lost(record: &FrameTrack) -> FrameTrack {
+    FrameTrack {
+        bands: vec![None; record.bands.len()],
+        centroid: None,
+        contacts: None,
+        joints: None,
+        fit_rms_px: None,
+        tipping: false,
+        ..record.clone()
+    }
+}
+
 /// Every band of `record` (frame 0 of the trial in `dir`) is within 1 cm of its truth.
 fn every_band_within_a_cm_of_frame_0s_truth(dir: &Path, record: &FrameTrack) -> TestResult {
     let mut truth: HashMap<usize, [f64; 2]> = HashMap::new();
@@ -207,13 +231,8 @@ fn every_band_within_a_cm_of_frame_0s_truth(dir: &Path, record: &FrameTrack) -> 
 /// between that its first record explains better keeps it.
 #[test]
 fn the_first_frames_are_tracked_again_backwards_from_a_later_body() -> TestResult {
-    let dir = repo_path("samples/helical-rolling");
-    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
-    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+    let (dir, mut tracker) = helical_sample_tracker()?;
     let video = dir.join("video.mp4");
-    let first = read_frame(&video, 0)?;
-    let calibration = srs_track::calibration::calibrate(&first, &layout)?;
-    let mut tracker = Tracker::new(&robot, &calibration, layout.units.metres())?;
     let mut held: Vec<trial::Held> = Vec::new();
     for k in 0..4u64 {
         let frame = read_frame(&video, k)?;
@@ -221,15 +240,7 @@ fn the_first_frames_are_tracked_again_backwards_from_a_later_body() -> TestResul
         held.push((frame, track));
     }
     // Frame 0 as if its fresh start had found nothing; frame 1 explained perfectly.
-    held[0].1 = FrameTrack {
-        bands: vec![None; held[0].1.bands.len()],
-        centroid: None,
-        contacts: None,
-        joints: None,
-        fit_rms_px: None,
-        tipping: false,
-        ..held[0].1.clone()
-    };
+    held[0].1 = lost(&held[0].1);
     held[1].1.fit_rms_px = Some(0.0);
     let kept = held[1].1.clone();
     let out = trial::look_back(&tracker, held);
@@ -246,27 +257,15 @@ fn the_first_frames_are_tracked_again_backwards_from_a_later_body() -> TestResul
 
 #[test]
 fn a_lost_frame_is_found_again_from_the_next_one() -> TestResult {
-    let dir = repo_path("samples/helical-rolling");
-    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
-    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+    let (dir, mut tracker) = helical_sample_tracker()?;
     let video = dir.join("video.mp4");
     let (first, second) = (read_frame(&video, 0)?, read_frame(&video, 1)?);
-    let calibration = srs_track::calibration::calibrate(&first, &layout)?;
-    let mut tracker = Tracker::new(&robot, &calibration, layout.units.metres())?;
     let found = tracker.process(&first, 0, 0.0);
     tracker.process(&second, 1, 1.0 / 30.0);
-    let lost = FrameTrack {
-        bands: vec![None; found.bands.len()],
-        centroid: None,
-        contacts: None,
-        joints: None,
-        fit_rms_px: None,
-        tipping: false,
-        ..found.clone()
-    };
-    assert!(Tracker::doubtful(&lost));
+    let unfound = lost(&found);
+    assert!(Tracker::doubtful(&unfound));
     let again = tracker
-        .revisit(&first, &lost)
+        .revisit(&first, &unfound)
         .ok_or("frame 0 not found again")?;
     assert_eq!((again.frame, again.time_s), (0, 0.0));
     every_band_within_a_cm_of_frame_0s_truth(&dir, &again)?;
