@@ -206,7 +206,7 @@ pub fn run(
     let mut pending: Option<(Frame, FrameTrack)> = None;
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
         if calibrated.is_none() {
-            calibrated = Some(setup(frame)?);
+            calibrated = Some(setup(&frame)?);
         }
         let Some((calibration, tracker)) = calibrated.as_mut() else {
             return Ok(());
@@ -220,12 +220,13 @@ pub fn run(
                 ),
             });
         }
-        let tracked = tracker.process(frame, index, t);
+        let tracked = tracker.process(&frame, index, t);
         if let Some(held) = startup.as_mut() {
             restarts_at_first.get_or_insert(tracker.restarts);
-            held.push((frame.clone(), tracked));
+            let bytes = frame.bgr.len();
+            held.push((frame, tracked));
             let audited = held.len() > 1 && index % track::AUDIT_INTERVAL == 0;
-            if audited || (held.len() + 1) * frame.bgr.len() > STARTUP_BYTES {
+            if audited || (held.len() + 1) * bytes > STARTUP_BYTES {
                 let held = startup.take().unwrap_or_default();
                 for (earlier, track) in release(tracker, held, restarts_at_first) {
                     on_frame(&earlier, &track, info, calibration)?;
@@ -240,9 +241,9 @@ pub fn run(
             frames.push(track);
         }
         if Tracker::doubtful(&tracked) {
-            pending = Some((frame.clone(), tracked));
+            pending = Some((frame, tracked));
         } else {
-            on_frame(frame, &tracked, info, calibration)?;
+            on_frame(&frame, &tracked, info, calibration)?;
             frames.push(tracked);
         }
         Ok(())

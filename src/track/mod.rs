@@ -973,11 +973,12 @@ enum Message {
 
 /// Decodes `path` on its own thread, so decoding and tracking overlap; frames come
 /// through a short queue (memory stays bounded whatever the clip's length).
-/// Calls `on_frame(index, time_s, frame)` for each frame in `[start, end]`.
+/// Calls `on_frame(index, time_s, frame)` for each frame in `[start, end]`, handing
+/// the frame over (a caller that keeps it moves it, no copy).
 pub fn stream_frames(
     path: &Path,
     options: &TrackOptions,
-    mut on_frame: impl FnMut(u64, f64, &Frame, &VideoInfo) -> Result<()>,
+    mut on_frame: impl FnMut(u64, f64, Frame, &VideoInfo) -> Result<()>,
 ) -> Result<VideoInfo> {
     let (tx, rx) = mpsc::sync_channel::<Message>(4);
     let owned = path.to_path_buf();
@@ -1060,7 +1061,7 @@ pub fn stream_frames(
                 if options.end_s.is_some_and(|e| t > e + 1e-9) {
                     break;
                 }
-                if let Err(e) = on_frame(index, t, &frame, &info) {
+                if let Err(e) = on_frame(index, t, frame, &info) {
                     result = Err(e);
                     break;
                 }
