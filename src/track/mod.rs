@@ -30,6 +30,9 @@ pub const MAX_FIT_RMS_PX: f64 = 1.5;
 /// A frame whose fit is worse than this (px RMS), or misses more than two bands, is
 /// also tried from scratch; the better of the two is kept.
 pub const RESTART_RMS_PX: f64 = 0.8;
+/// A frame's fit at rest with a larger RMS residual (px) is also tried as a body
+/// tipping over ([`Rest::Lowest`], kept only where an F test asks for it).
+pub const TIPPING_TEST_RMS_PX: f64 = 0.4;
 /// Every this many frames a fresh start is tried even on a good-looking track.
 pub const AUDIT_INTERVAL: u64 = 30;
 /// Frames between fresh starts tried on a doubtful (not lost) track.
@@ -494,7 +497,7 @@ impl Tracker {
         // A body at rest, or one tipping over (pivoting on its lowest point, two
         // more degrees of freedom)? Tipping only where the bands demand it: an F
         // test of the band centres' residuals (2 and 2·bands − 14 degrees).
-        if fit.rms_px > RESTART_RMS_PX {
+        if fit.rms_px > TIPPING_TEST_RMS_PX {
             let tipping = self.model.fit(
                 &fit.state,
                 observed,
