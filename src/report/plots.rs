@@ -51,6 +51,41 @@ pub fn render(chart: &impl Chart, dir: &Path, stem: &str, size: (u32, u32)) -> R
     write_atomic(&svg_path, |w| w.write_all(svg.as_bytes()))
 }
 
+/// The corner of a chart's plotting area (`x`, `y`: its data ranges; `area_px`: its
+/// size in pixels) where a legend of `lines` entries, the longest `chars` characters,
+/// covers the fewest of `points` (data coordinates): upper right, upper left, lower
+/// right, lower left, the first of them on a tie. The legend's size is estimated
+/// from plotters' default label font (about 7 px a character, 20 px a line).
+pub fn legend_corner(
+    points: impl IntoIterator<Item = (f64, f64)>,
+    x: (f64, f64),
+    y: (f64, f64),
+    area_px: (u32, u32),
+    lines: usize,
+    chars: usize,
+) -> SeriesLabelPosition {
+    let fx = ((chars as f64 * 7.0 + 50.0) / area_px.0.max(1) as f64).min(1.0);
+    let fy = ((lines as f64 * 20.0 + 20.0) / area_px.1.max(1) as f64).min(1.0);
+    let (left, right) = (x.0 + fx * (x.1 - x.0), x.1 - fx * (x.1 - x.0));
+    let (low, high) = (y.0 + fy * (y.1 - y.0), y.1 - fy * (y.1 - y.0));
+    let mut counts = [0usize; 4];
+    for (px, py) in points {
+        let (l, r, b, t) = (px <= left, px >= right, py <= low, py >= high);
+        counts[0] += usize::from(r && t);
+        counts[1] += usize::from(l && t);
+        counts[2] += usize::from(r && b);
+        counts[3] += usize::from(l && b);
+    }
+    let corners = [
+        SeriesLabelPosition::UpperRight,
+        SeriesLabelPosition::UpperLeft,
+        SeriesLabelPosition::LowerRight,
+        SeriesLabelPosition::LowerLeft,
+    ];
+    let best = (0..4).min_by_key(|&k| counts[k]).unwrap_or(0);
+    corners[best].clone()
+}
+
 /// Colours of actuators 1, 2, 3.
 const ACTUATOR_COLOURS: [RGBColor; 3] = [
     RGBColor(214, 39, 40),
@@ -248,5 +283,27 @@ impl Chart for ShapesChart<'_> {
             ))?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_legend_goes_to_the_corner_the_data_leave_free() {
+        let range = ((0.0, 10.0), (0.0, 10.0));
+        let at = |points: &[(f64, f64)]| {
+            legend_corner(points.iter().copied(), range.0, range.1, (800, 400), 3, 20)
+        };
+        // Nothing drawn, or nothing in any corner: upper right.
+        assert_eq!(at(&[]), SeriesLabelPosition::UpperRight);
+        assert_eq!(at(&[(5.0, 5.0)]), SeriesLabelPosition::UpperRight);
+        // A curve along the top: a lower corner, the right one first.
+        let top: Vec<(f64, f64)> = (0..=100).map(|k| (k as f64 / 10.0, 9.5)).collect();
+        assert_eq!(at(&top), SeriesLabelPosition::LowerRight);
+        // Points in three corners: the fourth.
+        let three = [(9.9, 9.9), (0.1, 9.9), (9.9, 0.1)];
+        assert_eq!(at(&three), SeriesLabelPosition::LowerLeft);
     }
 }

@@ -13,7 +13,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::calibration::{cv, outlined_text, pt};
-use super::plots::{render, Chart, DrawResult};
+use super::plots::{legend_corner, render, Chart, DrawResult};
 use super::{commit_temporary, temporary_path, write_atomic};
 use crate::calibration::{homography, layout_corners, FloorCalibration};
 use crate::config::{FloorLayout, RobotSpec};
@@ -675,8 +675,23 @@ impl Chart for TrajectoryChart<'_> {
         if let Some(&start) = path.first() {
             chart.draw_series(std::iter::once(Circle::new(start, 5, path_colour.filled())))?;
         }
+        let drawn = blocks
+            .iter()
+            .flatten()
+            .chain(path.iter())
+            .chain(bodies.iter().flatten())
+            .copied();
+        let corner = legend_corner(
+            drawn,
+            (cx - half_w, cx + half_w),
+            (cy - half_h, cy + half_h),
+            chart.plotting_area().dim_in_pixel(),
+            3,
+            20,
+        );
         chart
             .configure_series_labels()
+            .position(corner)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()?;
@@ -740,8 +755,26 @@ impl Chart for VelocityChart<'_> {
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.mix(0.6)));
             }
         }
+        let means = self.trial.velocity.map_or(Vec::new(), |v| vec![v.vx, v.vy]);
+        let drawn = series
+            .iter()
+            .flat_map(|(t, v)| [(*t, v[0]), (*t, v[1])])
+            .chain(
+                series
+                    .iter()
+                    .flat_map(|(t, _)| means.iter().map(|m| (*t, *m))),
+            );
+        let corner = legend_corner(
+            drawn,
+            (t0, t1),
+            (-extent, extent),
+            chart.plotting_area().dim_in_pixel(),
+            4,
+            26,
+        );
         chart
             .configure_series_labels()
+            .position(corner)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()?;
@@ -814,8 +847,21 @@ impl Chart for ContactsChart<'_> {
                     PathElement::new(vec![(x, y), (x + 16, y)], pred_colour.stroke_width(2))
                 });
         }
+        let drawn = observed
+            .iter()
+            .chain(&predicted)
+            .map(|&(t, c)| (t, c as f64));
+        let corner = legend_corner(
+            drawn,
+            (t0, t1),
+            (-0.2, top),
+            chart.plotting_area().dim_in_pixel(),
+            2,
+            44,
+        );
         chart
             .configure_series_labels()
+            .position(corner)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()?;
