@@ -974,8 +974,57 @@ enum Message {
     Failed(String),
 }
 
+/// Most bytes of decoded pictures that may wait for the tracker ([`stream_frames`]):
+/// 17 frames of 1280 × 720, 1 of 4096 × 2160 (at least one frame always may). A
+/// fresh start takes as long as decoding a dozen frames; with a queue of 4 frames
+/// the decoder stood still meanwhile (helical sample: the job at 0.69 of the
+/// decoding's frame rate, 0.72 with 16 frames, in one run).
+pub const QUEUE_BYTES: usize = 48 << 20;
+
+/// How many bytes of pictures wait in the queue, and whether its reader has left.
+#[derive(Default)]
+struct Queue {
+    state: std::sync::Mutex<(usize, bool)>,
+    changed: std::sync::Condvar,
+}
+
+impl Queue {
+    /// Waits until `bytes` more fit in [`QUEUE_BYTES`] (or nothing waits) and counts
+    /// them in; `false` if the reader has left.
+    fn enter(&self, bytes: usize) -> bool {
+        let Ok(mut state) = self.state.lock() else {
+            return false;
+        };
+        while !state.1 && state.0 > 0 && state.0 + bytes > QUEUE_BYTES {
+            state = match self.changed.wait(state) {
+                Ok(s) => s,
+                Err(_) => return false,
+            };
+        }
+        state.0 += bytes;
+        !state.1
+    }
+
+    /// Counts `bytes` out (a frame taken off the queue).
+    fn leave(&self, bytes: usize) {
+        if let Ok(mut state) = self.state.lock() {
+            state.0 = state.0.saturating_sub(bytes);
+        }
+        self.changed.notify_all();
+    }
+
+    /// The reader has left: the decoder stops waiting.
+    fn close(&self) {
+        if let Ok(mut state) = self.state.lock() {
+            state.1 = true;
+        }
+        self.changed.notify_all();
+    }
+}
+
 /// Decodes `path` on its own thread, so decoding and tracking overlap; frames come
-/// through a short queue (memory stays bounded whatever the clip's length).
+/// through a queue of at most [`QUEUE_BYTES`] (memory stays bounded whatever the
+/// clip's length).
 /// Calls `on_frame(index, time_s, frame)` for each frame in `[start, end]`, handing
 /// the frame over (a caller that keeps it moves it, no copy).
 pub fn stream_frames(
@@ -983,9 +1032,12 @@ pub fn stream_frames(
     options: &TrackOptions,
     mut on_frame: impl FnMut(u64, f64, Frame, &VideoInfo) -> Result<()>,
 ) -> Result<VideoInfo> {
-    let (tx, rx) = mpsc::sync_channel::<Message>(4);
+    let (tx, rx) = mpsc::channel::<Message>();
+    let queue = std::sync::Arc::new(Queue::default());
+    let decoder_queue = std::sync::Arc::clone(&queue);
     let owned = path.to_path_buf();
     let reader = std::thread::spawn(move || -> Result<()> {
+        let queue = decoder_queue;
         let mut source = FrameSource::open(&owned)?;
         if tx
             .send(Message::Open {
@@ -1000,7 +1052,9 @@ pub fn stream_frames(
         loop {
             match source.next_frame() {
                 Ok(Some(frame)) => {
-                    if tx.send(Message::Frame(index, frame)).is_err() {
+                    if !queue.enter(frame.bgr.len())
+                        || tx.send(Message::Frame(index, frame)).is_err()
+                    {
                         return Ok(());
                     }
                     index += 1;
@@ -1040,6 +1094,7 @@ pub fn stream_frames(
                 }
             }
             Message::Frame(index, frame) => {
+                queue.leave(frame.bgr.len());
                 // Also while frames before --start are skipped.
                 if let Err(e) = crate::interrupt::check() {
                     result = Err(e);
@@ -1072,6 +1127,7 @@ pub fn stream_frames(
             Message::Failed(message) => info.decode_error = Some(message),
         }
     }
+    queue.close();
     drop(rx);
     match reader.join() {
         Ok(Err(e)) => return Err(e),
@@ -1093,6 +1149,40 @@ mod tests {
 
     /// The observation model against the renderer: band centres found in a clean
     /// render of a lifted, curved body land where `predict_band` puts them.
+    #[test]
+    fn the_frame_queue_holds_the_decoder_at_its_byte_limit_and_lets_it_go() {
+        use std::sync::Arc;
+        use std::time::Duration;
+        let queue = Arc::new(Queue::default());
+        // One frame always enters, however large; a second that would pass the
+        // limit waits until the first leaves.
+        assert!(queue.enter(QUEUE_BYTES + 1));
+        let (tx, rx) = mpsc::channel();
+        let decoder = {
+            let queue = Arc::clone(&queue);
+            std::thread::spawn(move || {
+                let entered = queue.enter(1);
+                tx.send(entered).ok();
+                // Full again: waits until the reader leaves.
+                let entered = queue.enter(QUEUE_BYTES);
+                tx.send(entered).ok();
+            })
+        };
+        assert!(
+            rx.recv_timeout(Duration::from_millis(200)).is_err(),
+            "entered past the limit"
+        );
+        queue.leave(QUEUE_BYTES + 1);
+        assert_eq!(rx.recv_timeout(Duration::from_secs(5)), Ok(true));
+        assert!(
+            rx.recv_timeout(Duration::from_millis(200)).is_err(),
+            "entered past the limit"
+        );
+        queue.close();
+        assert_eq!(rx.recv_timeout(Duration::from_secs(5)), Ok(false));
+        decoder.join().expect("decoder thread");
+    }
+
     #[test]
     fn a_chain_takes_the_nearest_band_not_the_one_a_spacing_away() {
         let straight = |_: f64| 0.0;
