@@ -3,8 +3,10 @@
 //! trials `--model-cache DIR/.model-cache`).
 //!
 //! An entry is `contacts-HASH.csv`: a first line `# KEY` naming everything the
-//! prediction depends on (this version of srs-track, the robot's dimensions, the
-//! gait's parameters, the model's settings, all printed exactly), then
+//! prediction depends on (this version of srs-track and a fingerprint of its model's
+//! source, `build.rs`: a build of the same version from other code is another key;
+//! the robot's dimensions, the gait's parameters, the model's settings, all printed
+//! exactly), then
 //! `step,contacts`, one row per step at phase step/N. An entry is used only when its
 //! key line equals the run's, so a hash collision or an entry of another version is a
 //! miss, never a wrong answer. Entries are written whole (temporary file, rename).
@@ -21,8 +23,9 @@ use crate::report::{create_out_dir, write_atomic};
 /// back to the same number).
 pub fn key(geometry: &RobotGeometry, gait: &Gait, options: &ModelOptions) -> String {
     format!(
-        "srs-track {} | {geometry:?} | {gait:?} | {options:?}",
-        env!("CARGO_PKG_VERSION")
+        "srs-track {} model {} | {geometry:?} | {gait:?} | {options:?}",
+        env!("CARGO_PKG_VERSION"),
+        env!("SRS_MODEL_SOURCE")
     )
     .replace(['\n', '\r'], " ")
 }
@@ -99,6 +102,10 @@ mod tests {
         let g = crate::config::RobotSpec::builtin()?.geometry();
         let gait = Gait::HelicalRolling(RollingParams::default());
         let k = key(&g, &gait, &ModelOptions::default());
+        // The key names this build's model source, not only the version.
+        let fingerprint = env!("SRS_MODEL_SOURCE");
+        assert_eq!(fingerprint.len(), 16);
+        assert!(k.contains(&format!("model {fingerprint}")), "{k}");
         assert_eq!(load(dir.path(), &k), None);
         store(dir.path(), &k, &[2, 2, 1, 3])?;
         assert_eq!(load(dir.path(), &k), Some(vec![2, 2, 1, 3]));
