@@ -282,6 +282,7 @@ fn run_trial(exe: &Path, row: &TrialRow, dir: &Path) -> Outcome {
     }
     let child = std::process::Command::new(exe)
         .args(main_job_args(row, dir))
+        .env(crate::interrupt::PARENT_ENV, std::process::id().to_string())
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

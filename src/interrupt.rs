@@ -39,3 +39,34 @@ pub fn check() -> Result<()> {
         Ok(())
     }
 }
+
+/// The environment variable by which `srs-track batch` tells a trial it runs which
+/// process started it ([`follow_parent`]).
+pub const PARENT_ENV: &str = "SRS_TRACK_BATCH_PARENT";
+
+/// In a trial that `srs-track batch` started (its pid in [`PARENT_ENV`]): asks the
+/// kernel for a termination request (SIGTERM) when that parent dies, however it dies
+/// (a batch killed with SIGKILL cannot stop its trials itself), so no trial runs on
+/// alone; `Err(Error::Interrupted)` if the parent is already gone. Elsewhere, and off
+/// Linux, nothing.
+pub fn follow_parent() -> Result<()> {
+    let Some(parent) = std::env::var(PARENT_ENV)
+        .ok()
+        .and_then(|v| v.parse::<i32>().ok())
+    else {
+        return Ok(());
+    };
+    #[cfg(target_os = "linux")]
+    {
+        use nix::sys::signal::Signal;
+        // Set first, then look: a parent that died in between is seen as gone.
+        if nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).is_ok()
+            && nix::unistd::getppid().as_raw() != parent
+        {
+            REQUESTED.store(true, Ordering::SeqCst);
+            return Err(Error::Interrupted);
+        }
+    }
+    let _ = parent;
+    Ok(())
+}

@@ -295,7 +295,7 @@ fn main() -> ExitCode {
         }
     };
     srs_track::interrupt::install();
-    match run(cli) {
+    match srs_track::interrupt::follow_parent().and_then(|()| run(cli)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             // One line, whatever a library below put in its message.

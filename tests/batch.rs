@@ -284,3 +284,75 @@ fn a_stopped_batch_stops_its_trials_and_leaves_no_torn_report() -> TestResult {
     }
     Ok(())
 }
+
+/// Processes whose command line mentions `needle`.
+fn processes_naming(needle: &str) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|e| {
+            let pid: u32 = e.file_name().to_str()?.parse().ok()?;
+            let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
+            String::from_utf8_lossy(&cmdline)
+                .contains(needle)
+                .then_some(pid)
+        })
+        .collect()
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_killed_batch_takes_its_running_trials_with_it() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let manifest = dir.path().join("trials.csv");
+    six_trials(&manifest)?;
+    let out = dir.path().join("out");
+    let mut batch = std::process::Command::new(assert_cmd::cargo::cargo_bin("srs-track"))
+        .arg("batch")
+        .arg(&manifest)
+        .arg("--out")
+        .arg(&out)
+        .args(["--jobs", "2", "--quiet"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()?;
+    // Wait for a trial to run, then kill the batch the way nothing can catch.
+    let needle = out.to_string_lossy().into_owned();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while processes_naming(&needle).len() < 2 && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let trials: Vec<u32> = processes_naming(&needle)
+        .into_iter()
+        .filter(|&pid| pid != batch.id())
+        .collect();
+    assert!(!trials.is_empty(), "no trial started");
+    batch.kill()?;
+    batch.wait()?;
+    // Its trials stop too (they are asked to, and stop as Ctrl-C stops them).
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    let alive = |pid: &u32| {
+        std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .is_ok_and(|stat| !stat.contains(") Z "))
+    };
+    while trials.iter().any(alive) && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let left: Vec<&u32> = trials.iter().filter(|pid| alive(pid)).collect();
+    assert!(
+        left.is_empty(),
+        "trials {left:?} ran on after their batch was killed"
+    );
+    // Stopped, not finished: the trials it was running left no report (a trial takes
+    // seconds; the batch was killed as they began).
+    for entry in std::fs::read_dir(&out)?.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        assert!(
+            !entry.path().join("summary.json").exists(),
+            "{name} was finished after its batch was killed"
+        );
+    }
+    Ok(())
+}
