@@ -38,6 +38,27 @@ fn six_trials(manifest: &Path) -> std::io::Result<()> {
     std::fs::write(manifest, text)
 }
 
+/// `srs-track batch` on [`six_trials`] in `dir`, two at a time, started and left
+/// running; its report folder.
+fn six_trials_running(
+    dir: &Path,
+    stderr: std::process::Stdio,
+) -> std::io::Result<(std::process::Child, std::path::PathBuf)> {
+    let manifest = dir.join("trials.csv");
+    six_trials(&manifest)?;
+    let out = dir.join("out");
+    let child = std::process::Command::new(assert_cmd::cargo::cargo_bin("srs-track"))
+        .arg("batch")
+        .arg(&manifest)
+        .arg("--out")
+        .arg(&out)
+        .args(["--jobs", "2", "--quiet"])
+        .stdout(std::process::Stdio::null())
+        .stderr(stderr)
+        .spawn()?;
+    Ok((child, out))
+}
+
 fn mean_std(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
@@ -247,18 +268,7 @@ fn a_manifest_without_its_columns_is_refused() -> TestResult {
 #[test]
 fn a_stopped_batch_stops_its_trials_and_leaves_no_torn_report() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let manifest = dir.path().join("trials.csv");
-    six_trials(&manifest)?;
-    let out = dir.path().join("out");
-    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("srs-track"))
-        .arg("batch")
-        .arg(&manifest)
-        .arg("--out")
-        .arg(&out)
-        .args(["--jobs", "2", "--quiet"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()?;
+    let (mut child, out) = six_trials_running(dir.path(), std::process::Stdio::piped())?;
     std::thread::sleep(std::time::Duration::from_millis(1500));
     std::process::Command::new("kill")
         .args(["-s", "TERM", &child.id().to_string()])
@@ -306,18 +316,7 @@ fn processes_naming(needle: &str) -> Vec<u32> {
 #[test]
 fn a_killed_batch_takes_its_running_trials_with_it() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let manifest = dir.path().join("trials.csv");
-    six_trials(&manifest)?;
-    let out = dir.path().join("out");
-    let mut batch = std::process::Command::new(assert_cmd::cargo::cargo_bin("srs-track"))
-        .arg("batch")
-        .arg(&manifest)
-        .arg("--out")
-        .arg(&out)
-        .args(["--jobs", "2", "--quiet"])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()?;
+    let (mut batch, out) = six_trials_running(dir.path(), std::process::Stdio::null())?;
     // Wait for a trial to run, then kill the batch the way nothing can catch.
     let needle = out.to_string_lossy().into_owned();
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
