@@ -975,10 +975,10 @@ enum Message {
 }
 
 /// Most bytes of decoded pictures that may wait for the tracker ([`stream_frames`]):
-/// 17 frames of 1280 × 720, 1 of 4096 × 2160 (at least one frame always may). A
+/// 18 frames of 1280 × 720, 1 of 4096 × 2160 (at least one frame always may). A
 /// fresh start takes as long as decoding a dozen frames; with a queue of 4 frames
-/// the decoder stood still meanwhile (helical sample: the job at 0.69 of the
-/// decoding's frame rate, 0.72 with 16 frames, in one run).
+/// the decoder stood still meanwhile (helical sample: the job at 0.69–0.70 of the
+/// decoding's frame rate with 4 frames, 0.71–0.72 with this bound, two runs each).
 pub const QUEUE_BYTES: usize = 48 << 20;
 
 /// How many bytes of pictures wait in the queue, and whether its reader has left.
