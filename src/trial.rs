@@ -342,24 +342,27 @@ pub fn run(
     let frequency = match options.freq_hz {
         Some(f) => Some((f, FrequencySource::Given)),
         None => {
-            let joints: Vec<Option<Vec<f64>>> = frames
+            // The body's shape on the floor (every band's floor point), which a
+            // gait repeats once per cycle; frames missing a band are bridged.
+            let shapes: Vec<Option<Vec<Point2<f64>>>> = frames
                 .iter()
                 .map(|f| {
-                    f.joints
-                        .as_ref()
-                        .map(|j| j.iter().flat_map(|q| [q.l1, q.l2]).collect())
+                    f.bands
+                        .iter()
+                        .map(|b| b.as_ref().map(|b| Point2::new(b.floor.x, b.floor.y)))
+                        .collect()
                 })
                 .collect();
-            let signal = motion::fill_gaps(&joints, |a, b, f| {
+            let signal = motion::fill_gaps(&shapes, |a, b, f| {
                 a.iter()
                     .zip(b)
-                    .map(|(x, y)| x + (y - x) * f)
-                    .collect::<Vec<f64>>()
+                    .map(|(p, q)| Point2::from(p.coords.lerp(&q.coords, f)))
+                    .collect::<Vec<_>>()
             });
-            let estimated = signal.and_then(|s| motion::estimate_frequency(&s, fps));
+            let estimated = signal.and_then(|s| motion::estimate_frequency_on_floor(&s, fps));
             if estimated.is_none() {
                 warnings.push(
-                    "no gait period found in the body's shape (give --freq): no cycle velocity"
+                    "no gait period found in the body's shape on the floor (give --freq): no cycle velocity"
                         .into(),
                 );
             }

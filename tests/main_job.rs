@@ -77,6 +77,59 @@ fn the_main_job_writes_the_whole_report() -> TestResult {
     Ok(())
 }
 
+#[test]
+fn without_freq_the_gait_frequency_is_estimated_from_the_motion() -> TestResult {
+    // The sidewinding sample (1 Hz): its shape on the floor repeats every cycle.
+    let tmp = tempfile::tempdir()?;
+    let dir = repo_path("samples/sidewinding");
+    let out = tmp.path().join("report");
+    let output = srs_track()
+        .arg(dir.join("video.mp4"))
+        .arg("--calib")
+        .arg(dir.join("floor.toml"))
+        .args(["--quiet", "--out"])
+        .arg(&out)
+        .output()?;
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    assert_eq!(summary["gait"]["frequency_source"], "estimated");
+    let f = summary["gait"]["frequency_hz"]
+        .as_f64()
+        .expect("a frequency");
+    assert!((f - 1.0).abs() < 0.01, "estimated {f} Hz, true 1 Hz");
+    assert!(
+        summary["velocity"]["cycles"].as_u64() >= Some(4),
+        "{}",
+        summary["velocity"]
+    );
+    // Helical rolling's shape on the floor hardly changes over its cycle: no period
+    // is claimed, the user is told to give --freq, and no velocity is made up.
+    let out = tmp.path().join("helical");
+    let output = srs_track()
+        .arg(sample("video.mp4"))
+        .arg("--calib")
+        .arg(sample("floor.toml"))
+        .args(["--quiet", "--out"])
+        .arg(&out)
+        .output()?;
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("give --freq"), "{stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    assert!(summary["velocity"].is_null(), "{}", summary["velocity"]);
+    Ok(())
+}
+
 /// Exit code and one error line, and no report folder left behind.
 fn refused(args: &[&str], out: &Path) -> (i32, String) {
     let (code, stderr) = failure(srs_track().args(args).arg("--out").arg(out).arg("--quiet"));

@@ -6,17 +6,22 @@
 //!   order 2); at the clip's ends the window is shifted inside the clip.
 //! - **Gait frequency** ([`estimate_frequency`]): the shape of a gait repeats once
 //!   per cycle, so the mean squared difference of the body's joint values between
-//!   frames `k` apart, `D(k)`, dips to near zero at the period. The first lag at which
-//!   `D` has a local minimum below [`PERIOD_DIP`] of its mean is the period, refined
-//!   by a parabola through its neighbours and by the dips at its multiples.
+//!   frames `k` apart, `D(k)`, dips at the period: the first lag at which `D` has a
+//!   local minimum below [`PERIOD_DIP`] of its highest value at shorter lags is the
+//!   period, refined by a parabola through its neighbours and by the dips at its
+//!   multiples. A tracked body's joints are noisy (and two shapes a view cannot tell
+//!   apart may swap), so `D` does not fall to zero at the period: on the sidewinding
+//!   sample it dips to 0.26–0.38 of the peak before it, where a body whose shape
+//!   does not repeat has no such dip (its `D` grows with the lag).
 //! - **Travelling velocity** ([`cycle_velocity`]): the centroid's displacement over
 //!   each whole gait cycle from the first frame, divided by the period; the mean over
 //!   cycles and its standard deviation across them (PRODUCT.md).
 
 use nalgebra::{Point2, Vector2};
 
-/// A lag is a period only if `D` there is below this share of `D`'s mean.
-pub const PERIOD_DIP: f64 = 0.25;
+/// A lag is a period only if `D` there is below this share of `D`'s highest value at
+/// shorter lags.
+pub const PERIOD_DIP: f64 = 0.5;
 
 /// Mean velocity over the whole gait cycles of `centroids` (one per frame, from t = 0),
 /// their spread (sample standard deviation across cycles) and the number of cycles.
@@ -174,7 +179,42 @@ pub fn savitzky_golay_velocity(values: &[f64], fps: f64, window: usize) -> Vec<f
 /// The gait frequency (Hz) of a periodic shape signal sampled at `fps` (one vector of
 /// values per frame); `None` when no period shows up at least 1.5 times in the clip.
 pub fn estimate_frequency(signal: &[Vec<f64>], fps: f64) -> Option<f64> {
-    let n = signal.len();
+    frequency_of(signal.len(), fps, |a, b| {
+        signal[a]
+            .iter()
+            .zip(&signal[b])
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum()
+    })
+}
+
+/// The gait frequency (Hz) of a body's shape on the floor, one shape per frame (the
+/// bands' floor points, in order), sampled at `fps`: [`estimate_frequency`] with the
+/// squared distance between two shapes taken after the best rigid motion of the
+/// floor's plane between them (each centred on its centroid, then turned: 2D
+/// Procrustes), so that a body whose heading drifts still repeats. `None` as there.
+pub fn estimate_frequency_on_floor(shapes: &[Vec<Point2<f64>>], fps: f64) -> Option<f64> {
+    let centred: Vec<Vec<Vector2<f64>>> = shapes
+        .iter()
+        .map(|s| {
+            let c = s.iter().map(|p| p.coords).sum::<Vector2<f64>>() / s.len().max(1) as f64;
+            s.iter().map(|p| p.coords - c).collect()
+        })
+        .collect();
+    frequency_of(centred.len(), fps, |a, b| {
+        let (p, q) = (&centred[a], &centred[b]);
+        let (mut dot, mut cross, mut norms) = (0.0, 0.0, 0.0);
+        for (u, v) in p.iter().zip(q) {
+            dot += u.dot(v);
+            cross += u.x * v.y - u.y * v.x;
+            norms += u.norm_squared() + v.norm_squared();
+        }
+        (norms - 2.0 * dot.hypot(cross)).max(0.0)
+    })
+}
+
+/// [`estimate_frequency`] over `n` frames whose shapes differ by `distance(a, b)`.
+fn frequency_of(n: usize, fps: f64, distance: impl Fn(usize, usize) -> f64) -> Option<f64> {
     let max_lag = (n as f64 / 1.5) as usize;
     if max_lag < 4 {
         return None;
@@ -182,23 +222,22 @@ pub fn estimate_frequency(signal: &[Vec<f64>], fps: f64) -> Option<f64> {
     let d: Vec<f64> = (0..=max_lag)
         .map(|k| {
             let pairs = n - k;
-            let sum: f64 = (0..pairs)
-                .map(|t| {
-                    signal[t]
-                        .iter()
-                        .zip(&signal[t + k])
-                        .map(|(a, b)| (a - b) * (a - b))
-                        .sum::<f64>()
-                })
-                .sum();
+            let sum: f64 = (0..pairs).map(|t| distance(t, t + k)).sum();
             sum / pairs.max(1) as f64
         })
         .collect();
-    let mean = d[1..].iter().sum::<f64>() / max_lag as f64;
-    if mean.is_nan() || mean <= 0.0 {
+    // The highest D at lags up to each lag.
+    let peak: Vec<f64> = d
+        .iter()
+        .scan(0.0f64, |high, &v| {
+            *high = high.max(v);
+            Some(*high)
+        })
+        .collect();
+    if peak[max_lag].is_nan() || peak[max_lag] <= 0.0 {
         return None;
     }
-    let dip = |k: usize| d[k] < d[k - 1] && d[k] <= d[k + 1] && d[k] < PERIOD_DIP * mean;
+    let dip = |k: usize| d[k] < d[k - 1] && d[k] <= d[k + 1] && d[k] < PERIOD_DIP * peak[k];
     let refine = |k: usize| {
         let (a, b, c) = (d[k - 1], d[k], d[k + 1]);
         let den = a - 2.0 * b + c;
@@ -258,6 +297,65 @@ mod tests {
         }
         let flat = vec![vec![1.0, 2.0]; 100];
         assert_eq!(estimate_frequency(&flat, fps), None);
+    }
+
+    /// A travelling wave along a 13-band body, `period` frames long, whose heading
+    /// turns and whose centroid moves, with millimetre noise (floor units: cm).
+    fn wave(frames: usize, period: f64, wave: bool, seed: u64) -> Vec<Vec<Point2<f64>>> {
+        let mut state = seed;
+        let mut noise = move || {
+            // xorshift: a few millimetres either way.
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % 1000) as f64 / 1000.0 - 0.5
+        };
+        (0..frames)
+            .map(|t| {
+                let phase = std::f64::consts::TAU * t as f64 / period;
+                let heading = 0.004 * t as f64;
+                let (sin, cos) = heading.sin_cos();
+                let centre = Vector2::new(0.8 * t as f64, -0.15 * t as f64);
+                (0..13)
+                    .map(|i| {
+                        let along = 9.25 * i as f64;
+                        let across = if wave {
+                            8.0 * (std::f64::consts::TAU * along / 60.0 - phase).sin()
+                        } else {
+                            0.0
+                        };
+                        let local = Vector2::new(along + 0.6 * noise(), across + 0.6 * noise());
+                        Point2::from(
+                            centre
+                                + Vector2::new(
+                                    cos * local.x - sin * local.y,
+                                    sin * local.x + cos * local.y,
+                                ),
+                        )
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn frequency_of_a_travelling_wave_on_the_floor() {
+        // A sidewinding-like wave, 1 Hz at 30 fps, turning and moving across the floor.
+        for (period, seed) in [(30.0, 1), (45.0, 2), (24.0, 3)] {
+            let f = estimate_frequency_on_floor(&wave(180, period, true, seed), 30.0)
+                .expect("a period");
+            let truth = 30.0 / period;
+            assert!((f - truth).abs() / truth < 0.005, "{truth} Hz: {f}");
+        }
+        // A shape that does not change (only noise) has no period; nor do four frames.
+        assert_eq!(
+            estimate_frequency_on_floor(&wave(180, 30.0, false, 4), 30.0),
+            None
+        );
+        assert_eq!(
+            estimate_frequency_on_floor(&wave(4, 2.0, true, 5), 30.0),
+            None
+        );
     }
 
     #[test]
