@@ -263,7 +263,7 @@ pub fn read_text(path: &Path) -> Result<String> {
     })?;
     String::from_utf8(bytes).map_err(|_| Error::Config {
         path: path.to_path_buf(),
-        field: "(file)".into(),
+        field: String::new(),
         line: None,
         message: "is not UTF-8 text; is this the right file?".into(),
     })
@@ -274,13 +274,17 @@ pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Re
     toml::from_str(text).map_err(|e| {
         let line = e.span().map(|span| line_of_offset(text, span.start));
         let message = e.message().trim().to_string();
+        let field = field_from_message(&message)
+            .or_else(|| e.span().and_then(|span| field_at_offset(text, span.start)));
         Error::Config {
             path: path.to_path_buf(),
-            field: field_from_message(&message)
-                .or_else(|| e.span().and_then(|span| field_at_offset(text, span.start)))
-                .unwrap_or_else(|| "(file)".into()),
+            // What belongs to no field is a syntax error.
+            message: match field {
+                Some(_) => message,
+                None => format!("not valid TOML: {message}"),
+            },
+            field: field.unwrap_or_default(),
             line,
-            message,
         }
     })
 }

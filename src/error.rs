@@ -5,19 +5,19 @@
 //! 2 for bad input (a file we cannot read, a config that does not validate, a flag
 //! value that makes no sense), 1 for an analysis that could not be completed.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Everything that can go wrong in `srs-track`'s library.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     // --- configuration -------------------------------------------------------------
     /// A configuration file that does not parse or does not validate.
-    #[error("{path}: {location}{field}: {message}", location = line_prefix(*line), path = path.display())]
+    #[error("{path}: {location}{field}{message}", location = line_prefix(*line), field = field_prefix(field), path = path.display())]
     Config {
         /// The file.
         path: PathBuf,
-        /// Dotted path of the offending field (`markers.width`), or `(file)` for
-        /// syntax errors that belong to no field.
+        /// Dotted path of the offending field (`markers.width`), or empty for what
+        /// belongs to no field (a syntax error, a file that is not text).
         field: String,
         /// 1-based line of the field in the file, when it is known.
         line: Option<usize>,
@@ -99,6 +99,14 @@ pub enum Error {
     NotImplemented(&'static str),
 }
 
+fn field_prefix(field: &str) -> String {
+    if field.is_empty() {
+        String::new()
+    } else {
+        format!("{field}: ")
+    }
+}
+
 fn line_prefix(line: Option<usize>) -> String {
     match line {
         Some(line) => format!("line {line}: "),
@@ -107,6 +115,25 @@ fn line_prefix(line: Option<usize>) -> String {
 }
 
 impl Error {
+    /// The error with the generic names `floor.toml` and `robot.toml` in a
+    /// calibration or tracking message (the library does not know the paths) replaced
+    /// by the files the user gave, whose names may differ; `robot` is `None` for the
+    /// built-in robot.
+    pub fn naming_files(self, floor: &Path, robot: Option<&Path>) -> Error {
+        let name = |message: String| {
+            let message = message.replace("floor.toml", &floor.display().to_string());
+            match robot {
+                Some(robot) => message.replace("robot.toml", &robot.display().to_string()),
+                None => message,
+            }
+        };
+        match self {
+            Error::Calibration(m) => Error::Calibration(name(m)),
+            Error::Tracking(m) => Error::Tracking(name(m)),
+            e => e,
+        }
+    }
+
     /// The process exit status for this error: 2 for bad input, 1 for failed analysis,
     /// 130 for a run stopped by Ctrl-C or SIGTERM.
     pub fn exit_code(&self) -> i32 {

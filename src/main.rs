@@ -683,7 +683,7 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
             if let Some(o) = overlay {
                 o.abandon();
             }
-            return Err(e);
+            return Err(e.naming_files(calib, args.robot.as_deref()));
         }
     };
     let prediction = match prediction {
@@ -829,7 +829,8 @@ fn run_calibrate(input: &Path, calib: &Path, out: Option<PathBuf>) -> Result<(),
     let report_dir = report::ReportDir::begin(&out, &report::calibration::CALIBRATION_FILES)?;
     let frame_index = layout.camera.as_ref().and_then(|c| c.frame).unwrap_or(0);
     let frame = video::read_frame(input, frame_index)?;
-    let calibration = calibration::calibrate(&frame, &layout)?;
+    let calibration =
+        calibration::calibrate(&frame, &layout).map_err(|e| e.naming_files(calib, None))?;
     report::calibration::write(
         &calibration,
         &layout,

@@ -298,9 +298,13 @@ pub fn run(
     let tracked = frames.iter().filter(|f| f.centroid.is_some()).count();
     if tracked == 0 {
         return Err(Error::Tracking(format!(
-            "no bands of the robot's colours ({} and first {}) were found in any frame; check [markers] in robot.toml",
+            "no bands of the robot's colours ({}{}) were found in any frame; check [markers] in robot.toml",
             robot.markers.color,
-            robot.markers.first_color.as_deref().unwrap_or("none")
+            robot
+                .markers
+                .first_color
+                .as_deref()
+                .map_or(String::new(), |c| format!(", the first band {c}"))
         )));
     }
     if tracked < frames.len() {

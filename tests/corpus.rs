@@ -327,7 +327,7 @@ fn bad_configs_name_the_file_field_and_line() -> TestResult {
         (
             "floor-syntax.toml",
             true,
-            "line 8: (file)",
+            "line 8: not valid TOML",
             "invalid table header",
         ),
         (
@@ -378,7 +378,7 @@ fn bad_configs_name_the_file_field_and_line() -> TestResult {
         (
             "robot-syntax.toml",
             false,
-            "line 8: (file)",
+            "line 8: not valid TOML",
             "invalid array",
         ),
         (

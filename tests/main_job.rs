@@ -195,6 +195,8 @@ fn no_blocks_or_no_bands_fail_the_analysis() -> TestResult {
     std::fs::write(&green, floor)?;
     let (code, stderr) = refused(&[&video, "--calib", &green.display().to_string()], &out);
     assert_eq!(code, 1, "{stderr}");
+    // The message names the user's file, not a generic floor.toml.
+    assert!(stderr.contains("green-floor.toml"), "{stderr}");
     // Bands of colours the robot does not wear.
     let robot = std::fs::read_to_string(sample("robot.toml"))?
         .replace("#f2c200", "#20c020")
@@ -213,6 +215,7 @@ fn no_blocks_or_no_bands_fail_the_analysis() -> TestResult {
     );
     assert_eq!(code, 1, "{stderr}");
     assert!(stderr.contains("band"), "{stderr}");
+    assert!(stderr.contains("other-robot.toml"), "{stderr}");
     Ok(())
 }
 
@@ -235,7 +238,34 @@ fn an_unwritable_output_folder_is_refused_before_the_work() -> TestResult {
     );
     assert_one_error_line(&stderr);
     assert_eq!(code, 2, "{stderr}");
+    // It names the folder asked for (here its parent, the file in the way), not a
+    // staging folder beside it.
+    assert!(
+        stderr.contains(&format!("cannot write {}", blocker.display())),
+        "{stderr}"
+    );
+    assert!(!stderr.contains(".tmp-"), "{stderr}");
     assert_eq!(std::fs::read_to_string(&blocker)?, "x");
+    // A folder that exists but takes no new entries (even for root): the message
+    // names the folder asked for, not the staging folder that could not be made.
+    let proc_out = Path::new("/proc/srs-track-test-report");
+    let (code, stderr) = failure(
+        srs_track()
+            .args([
+                &sample("video.mp4"),
+                "--calib",
+                &sample("floor.toml"),
+                "--quiet",
+            ])
+            .arg("--out")
+            .arg(proc_out),
+    );
+    assert_one_error_line(&stderr);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("cannot write /proc/srs-track-test-report:"),
+        "{stderr}"
+    );
     Ok(())
 }
 

@@ -159,7 +159,7 @@ impl ReportDir {
         if staging.exists() {
             let _ = std::fs::remove_dir_all(&staging);
         }
-        std::fs::create_dir(&staging).map_err(|e| write_error(&staging, e))?;
+        std::fs::create_dir(&staging).map_err(|e| write_error(dir, e))?;
         Ok(ReportDir {
             dir: dir.to_path_buf(),
             staging,
