@@ -824,8 +824,28 @@ impl Chart for ContactsChart<'_> {
             .configure_mesh()
             .x_desc("time (s)")
             .y_desc("contact stretches")
+            // Counts are whole numbers: one tick each.
+            .y_labels(top.ceil() as usize + 1)
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .light_line_style(RGBColor(235, 235, 235))
             .draw()?;
+        // The prediction first, a broad pale line under the observed points: both
+        // sit on whole counts, and a dot on the line is where they agree.
+        if !predicted.is_empty() {
+            let pred_colour = RGBColor(255, 127, 14);
+            chart
+                .draw_series(LineSeries::new(
+                    predicted.iter().map(|&(t, c)| (t, c as f64)),
+                    pred_colour.mix(0.5).stroke_width(10),
+                ))?
+                .label("predicted (gait model, at the frame's phase)")
+                .legend(move |(x, y)| {
+                    PathElement::new(
+                        vec![(x, y), (x + 16, y)],
+                        pred_colour.mix(0.5).stroke_width(10),
+                    )
+                });
+        }
         let obs_colour = RGBColor(31, 119, 180);
         chart
             .draw_series(
@@ -835,18 +855,6 @@ impl Chart for ContactsChart<'_> {
             )?
             .label("observed")
             .legend(move |(x, y)| Circle::new((x + 8, y), 3, obs_colour.filled()));
-        if !predicted.is_empty() {
-            let pred_colour = RGBColor(255, 127, 14);
-            chart
-                .draw_series(LineSeries::new(
-                    predicted.iter().map(|&(t, c)| (t, c as f64 + 0.08)),
-                    pred_colour.stroke_width(2),
-                ))?
-                .label("predicted (gait model, at the frame's phase)")
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 16, y)], pred_colour.stroke_width(2))
-                });
-        }
         let drawn = observed
             .iter()
             .chain(&predicted)
