@@ -530,30 +530,30 @@ fn capitalise(s: &str) -> String {
 pub fn stdout_table(s: &Summary) -> String {
     let u = s.units;
     let mut out = format!(
-        "{:<16} {:>8} {:>16} {:>16} {:>10} {:>6}\n",
+        "{:<16} {:>8} {:>16} {:>16} {:>12} {:>6}\n",
         "gait",
         "f (Hz)",
         format!("Vx ({u}/s)"),
         format!("Vy ({u}/s)"),
-        format!("speed"),
+        format!("speed ({u}/s)"),
         "cycles"
     );
-    let gait = s.gait.name.clone().unwrap_or_else(|| "-".into());
+    let gait = s.gait.name.clone().unwrap_or_else(|| "–".into());
     let freq = fmt_opt(s.gait.frequency_hz, 3);
     match &s.velocity {
         Some(v) => out.push_str(&format!(
-            "{gait:<16} {freq:>8} {:>16} {:>16} {:>10.2} {:>6}\n",
+            "{gait:<16} {freq:>8} {:>16} {:>16} {:>12.2} {:>6}\n",
             format!("{:.2} ± {:.2}", v.vx, v.vx_std),
             format!("{:.2} ± {:.2}", v.vy, v.vy_std),
             v.speed,
             v.cycles
         )),
         None => out.push_str(&format!(
-            "{gait:<16} {freq:>8} {:>16} {:>16} {:>10} {:>6}\n",
-            "-", "-", "-", 0
+            "{gait:<16} {freq:>8} {:>16} {:>16} {:>12} {:>6}\n",
+            "–", "–", "–", 0
         )),
     }
-    let mode = |m: Option<usize>| m.map_or("-".into(), |m| m.to_string());
+    let mode = |m: Option<usize>| m.map_or("–".into(), |m| m.to_string());
     out.push_str(&format!(
         "contacts: observed mode {}, predicted mode {}; calibration {:.3} px; {} of {} frames tracked\n",
         mode(s.contacts.observed_mode),
