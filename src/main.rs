@@ -535,6 +535,14 @@ fn run_table(paths: &[PathBuf], by: &str, format: &str) -> Result<(), Error> {
         };
         summaries.push((file.clone(), table::read_summary(&file)?));
     }
+    for (file, summary) in &summaries {
+        if summary.velocity.is_none() {
+            eprintln!(
+                "warning: {} has no cycle velocity (see its warnings: no gait frequency, give --freq; or no whole cycle tracked); its row counts it in neither n nor Vx, Vy",
+                file.display()
+            );
+        }
+    }
     print!("{}", table::render(&table::build(&summaries, by)?, format));
     Ok(())
 }

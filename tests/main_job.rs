@@ -127,6 +127,15 @@ fn without_freq_the_gait_frequency_is_estimated_from_the_motion() -> TestResult 
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
     assert!(summary["velocity"].is_null(), "{}", summary["velocity"]);
+    // A table of it says so, rather than leave the trial out silently.
+    let table = srs_track().arg("table").arg(&out).output()?;
+    assert!(
+        table.status.success(),
+        "{}",
+        String::from_utf8_lossy(&table.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&table.stderr);
+    assert!(stderr.contains("has no cycle velocity"), "{stderr}");
     Ok(())
 }
 
