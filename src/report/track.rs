@@ -673,7 +673,10 @@ impl Chart for TrajectoryChart<'_> {
                 PathElement::new(vec![(x, y), (x + 16, y)], path_colour.stroke_width(2))
             });
         if let Some(&start) = path.first() {
-            chart.draw_series(std::iter::once(Circle::new(start, 5, path_colour.filled())))?;
+            chart
+                .draw_series(std::iter::once(Circle::new(start, 5, path_colour.filled())))?
+                .label("centroid at the first frame")
+                .legend(move |(x, y)| Circle::new((x + 8, y), 5, path_colour.filled()));
         }
         let drawn = blocks
             .iter()
