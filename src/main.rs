@@ -420,7 +420,7 @@ fn run_batch(
     let mut failed = bad.len();
     let mut summaries = Vec::new();
     for (row, outcome) in rows.iter().zip(&outcomes) {
-        let status = match outcome {
+        let mut status = match outcome {
             Outcome::Done => "done".to_string(),
             Outcome::Skipped => "skipped (report newer than its inputs)".to_string(),
             Outcome::Failed(reason) => {
@@ -435,7 +435,13 @@ fn run_batch(
         if !matches!(outcome, Outcome::Failed(_)) {
             let path = out.join(&row.label).join("summary.json");
             match table::read_summary(&path) {
-                Ok(s) => summaries.push((path, row.label.clone(), s)),
+                Ok(s) => {
+                    if s.velocity.is_none() {
+                        eprintln!("warning: {}", no_velocity(&format!("trial {}", row.label)));
+                        status.push_str(", no cycle velocity (give its freq_hz)");
+                    }
+                    summaries.push((path, row.label.clone(), s))
+                }
                 Err(e) => eprintln!("warning: trial {}: {e}", row.label),
             }
         }
@@ -516,6 +522,13 @@ fn run_batch(
     Ok(())
 }
 
+/// What a table says of a trial without a cycle velocity (it does not count in n).
+fn no_velocity(trial: &str) -> String {
+    format!(
+        "{trial} has no cycle velocity (see its warnings: no gait frequency, give --freq; or no whole cycle tracked); its row counts it in neither n nor Vx, Vy"
+    )
+}
+
 fn run_table(paths: &[PathBuf], by: &str, format: &str) -> Result<(), Error> {
     use srs_track::report::table;
     let by = table::GroupBy::parse(by).ok_or_else(|| Error::InvalidArgument {
@@ -537,10 +550,7 @@ fn run_table(paths: &[PathBuf], by: &str, format: &str) -> Result<(), Error> {
     }
     for (file, summary) in &summaries {
         if summary.velocity.is_none() {
-            eprintln!(
-                "warning: {} has no cycle velocity (see its warnings: no gait frequency, give --freq; or no whole cycle tracked); its row counts it in neither n nor Vx, Vy",
-                file.display()
-            );
+            eprintln!("warning: {}", no_velocity(&file.display().to_string()));
         }
     }
     print!("{}", table::render(&table::build(&summaries, by)?, format));

@@ -205,6 +205,13 @@ fn bad_rows_are_named_and_the_good_trials_finish() -> TestResult {
             .replace(",good", ",bad-row"),
     );
     text.push_str(&row("helical-rolling", 0.5, 3.0, "good"));
+    // No frequency given, and helical rolling's is not found from its motion: the
+    // trial is done, and its status says it has no velocity for the tables.
+    text.push_str(
+        &row("helical-rolling", 0.5, 3.0, "good")
+            .replace(",0.5,", ",,")
+            .replace(",good", ",no-freq"),
+    );
     std::fs::write(&manifest, text)?;
     let out = dir.path().join("out");
     let output = srs_track()
@@ -224,6 +231,14 @@ fn bad_rows_are_named_and_the_good_trials_finish() -> TestResult {
     assert!(out.join("good").join("summary.json").is_file());
     let report = std::fs::read_to_string(out.join("batch.md"))?;
     assert!(report.contains("| good | done |"), "{report}");
+    assert!(
+        report.contains("| no-freq | done, no cycle velocity (give its freq_hz) |"),
+        "{report}"
+    );
+    assert!(
+        stderr.contains("trial no-freq has no cycle velocity"),
+        "{stderr}"
+    );
     assert!(
         report.contains("missing") && report.contains("no such file"),
         "{report}"
