@@ -77,26 +77,33 @@ fn the_main_job_writes_the_whole_report() -> TestResult {
     Ok(())
 }
 
-#[test]
-fn without_freq_the_gait_frequency_is_estimated_from_the_motion() -> TestResult {
-    // The sidewinding sample (1 Hz): its shape on the floor repeats every cycle.
-    let tmp = tempfile::tempdir()?;
-    let dir = repo_path("samples/sidewinding");
-    let out = tmp.path().join("report");
+/// The main job on the trial in `dir` (no `--freq`) into `out`, which must succeed:
+/// its stderr and `summary.json`.
+fn job_without_freq(
+    dir: &Path,
+    out: &Path,
+) -> Result<(String, serde_json::Value), Box<dyn std::error::Error>> {
     let output = srs_track()
         .arg(dir.join("video.mp4"))
         .arg("--calib")
         .arg(dir.join("floor.toml"))
         .args(["--quiet", "--out"])
-        .arg(&out)
+        .arg(out)
         .output()?;
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(output.status.success(), "{stderr}");
+    let summary = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    Ok((stderr, summary))
+}
+
+#[test]
+fn without_freq_the_gait_frequency_is_estimated_from_the_motion() -> TestResult {
+    // The sidewinding sample (1 Hz): its shape on the floor repeats every cycle.
+    let tmp = tempfile::tempdir()?;
+    let (_, summary) = job_without_freq(
+        &repo_path("samples/sidewinding"),
+        &tmp.path().join("report"),
+    )?;
     assert_eq!(summary["gait"]["frequency_source"], "estimated");
     let f = summary["gait"]["frequency_hz"]
         .as_f64()
@@ -110,22 +117,8 @@ fn without_freq_the_gait_frequency_is_estimated_from_the_motion() -> TestResult 
     // Helical rolling's shape on the floor hardly changes over its cycle: no period
     // is claimed, the user is told to give --freq, and no velocity is made up.
     let out = tmp.path().join("helical");
-    let output = srs_track()
-        .arg(sample("video.mp4"))
-        .arg("--calib")
-        .arg(sample("floor.toml"))
-        .args(["--quiet", "--out"])
-        .arg(&out)
-        .output()?;
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let stderr = String::from_utf8_lossy(&output.stderr);
+    let (stderr, summary) = job_without_freq(&repo_path(SAMPLE), &out)?;
     assert!(stderr.contains("give --freq"), "{stderr}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
     assert!(summary["velocity"].is_null(), "{}", summary["velocity"]);
     // A table of it says so, rather than leave the trial out silently.
     let table = srs_track().arg("table").arg(&out).output()?;
@@ -234,19 +227,24 @@ fn an_unwritable_output_folder_is_refused_before_the_work() -> TestResult {
     let blocker = dir.path().join("a-file");
     std::fs::write(&blocker, "x")?;
     let out = blocker.join("report");
-    let (code, stderr) = failure(
-        srs_track()
-            .args([
-                &sample("video.mp4"),
-                "--calib",
-                &sample("floor.toml"),
-                "--quiet",
-            ])
-            .arg("--out")
-            .arg(&out),
-    );
-    assert_one_error_line(&stderr);
-    assert_eq!(code, 2, "{stderr}");
+    // The sample's main job into `out`, refused as bad input with one error line.
+    let refused_out = |out: &Path| {
+        let (code, stderr) = failure(
+            srs_track()
+                .args([
+                    &sample("video.mp4"),
+                    "--calib",
+                    &sample("floor.toml"),
+                    "--quiet",
+                ])
+                .arg("--out")
+                .arg(out),
+        );
+        assert_one_error_line(&stderr);
+        assert_eq!(code, 2, "{stderr}");
+        stderr
+    };
+    let stderr = refused_out(&out);
     // It names the folder asked for (here its parent, the file in the way), not a
     // staging folder beside it.
     assert!(
@@ -257,20 +255,7 @@ fn an_unwritable_output_folder_is_refused_before_the_work() -> TestResult {
     assert_eq!(std::fs::read_to_string(&blocker)?, "x");
     // A folder that exists but takes no new entries (even for root): the message
     // names the folder asked for, not the staging folder that could not be made.
-    let proc_out = Path::new("/proc/srs-track-test-report");
-    let (code, stderr) = failure(
-        srs_track()
-            .args([
-                &sample("video.mp4"),
-                "--calib",
-                &sample("floor.toml"),
-                "--quiet",
-            ])
-            .arg("--out")
-            .arg(proc_out),
-    );
-    assert_one_error_line(&stderr);
-    assert_eq!(code, 2, "{stderr}");
+    let stderr = refused_out(Path::new("/proc/srs-track-test-report"));
     assert!(
         stderr.contains("cannot write /proc/srs-track-test-report:"),
         "{stderr}"
