@@ -960,10 +960,29 @@ impl Drawer {
                 0,
             )
             .map_err(cv(path))?;
+            // The label beside the body, across it from the band, on alternate sides
+            // band by band: bands seen end-on crowd together.
+            let near = |k: Option<usize>| {
+                k.and_then(|k| track.bands.get(k)?.as_ref())
+                    .map(|b| b.pixel)
+            };
+            let along = match (near(m.checked_sub(1)), near(Some(m + 1))) {
+                (Some(a), Some(c)) => c - a,
+                (Some(a), None) => b.pixel - a,
+                (None, Some(c)) => c - b.pixel,
+                (None, None) => nalgebra::Vector2::new(1.0, 0.0),
+            };
+            let across = nalgebra::Vector2::new(-along.y, along.x)
+                .try_normalize(1e-9)
+                .unwrap_or_else(|| nalgebra::Vector2::new(0.0, -1.0));
+            let side = if m % 2 == 0 { 1.0 } else { -1.0 };
+            let text = m.to_string();
+            // put_text anchors the text's lower left corner: centre it on the spot.
+            let half = nalgebra::Vector2::new(3.5 * text.len() as f64, -4.0);
             outlined_text(
                 &mut img,
-                &m.to_string(),
-                pt(b.pixel + nalgebra::Vector2::new(6.0, -6.0)),
+                &text,
+                pt(b.pixel + across * (12.0 * side) - half),
                 0.4,
                 Scalar::all(255.0),
                 path,
