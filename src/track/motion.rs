@@ -22,6 +22,10 @@ use nalgebra::{Point2, Vector2};
 /// A lag is a period only if `D` there is below this share of `D`'s highest value at
 /// shorter lags.
 pub const PERIOD_DIP: f64 = 0.5;
+/// Longest gait period looked for (s): a snake robot's cycle takes a few seconds.
+pub const MAX_PERIOD_S: f64 = 30.0;
+/// Most pairs of frames averaged for one lag's `D`.
+pub const MAX_PAIRS: usize = 3000;
 
 /// Mean velocity over the whole gait cycles of `centroids` (one per frame, from t = 0),
 /// their spread (sample standard deviation across cycles) and the number of cycles.
@@ -214,16 +218,22 @@ pub fn estimate_frequency_on_floor(shapes: &[Vec<Point2<f64>>], fps: f64) -> Opt
 }
 
 /// [`estimate_frequency`] over `n` frames whose shapes differ by `distance(a, b)`.
+/// Lags up to [`MAX_PERIOD_S`], each `D(k)` a mean over at most [`MAX_PAIRS`] pairs
+/// of frames evenly spread over the clip: the work does not grow with the clip's
+/// length squared.
 fn frequency_of(n: usize, fps: f64, distance: impl Fn(usize, usize) -> f64) -> Option<f64> {
-    let max_lag = (n as f64 / 1.5) as usize;
+    let max_lag = ((n as f64 / 1.5) as usize).min((MAX_PERIOD_S * fps) as usize);
     if max_lag < 4 {
         return None;
     }
     let d: Vec<f64> = (0..=max_lag)
         .map(|k| {
             let pairs = n - k;
-            let sum: f64 = (0..pairs).map(|t| distance(t, t + k)).sum();
-            sum / pairs.max(1) as f64
+            let step = pairs.div_ceil(MAX_PAIRS).max(1);
+            let (sum, count) = (0..pairs)
+                .step_by(step)
+                .fold((0.0, 0usize), |(s, c), t| (s + distance(t, t + k), c + 1));
+            sum / count.max(1) as f64
         })
         .collect();
     // The highest D at lags up to each lag.
@@ -336,6 +346,22 @@ mod tests {
                     .collect()
             })
             .collect()
+    }
+
+    #[test]
+    fn a_long_clip_costs_no_more_than_its_capped_lags_and_pairs() {
+        // An hour at 30 fps (108 000 frames) of a 1 Hz wave: lags up to 30 s, 3000
+        // pairs each, about 2.7 million distances, not 7.8 billion.
+        let frames = 108_000;
+        let calls = std::cell::Cell::new(0usize);
+        let f = frequency_of(frames, 30.0, |a, b| {
+            calls.set(calls.get() + 1);
+            let phase = |t: usize| std::f64::consts::TAU * t as f64 / 30.0;
+            (phase(a).sin() - phase(b).sin()).powi(2) + (phase(a).cos() - phase(b).cos()).powi(2)
+        })
+        .expect("a period");
+        assert!((f - 1.0).abs() < 1e-3, "{f}");
+        assert!(calls.get() <= 901 * 3000, "{} distances", calls.get());
     }
 
     #[test]
