@@ -116,20 +116,42 @@ fn line_prefix(line: Option<usize>) -> String {
 
 impl Error {
     /// The error with the generic names `floor.toml` and `robot.toml` in a
-    /// calibration or tracking message (the library does not know the paths) replaced
-    /// by the files the user gave, whose names may differ; `robot` is `None` for the
-    /// built-in robot.
+    /// calibration or tracking message, or in a flag's advice (the library does not
+    /// know the paths), replaced by the files the user gave, whose names may differ;
+    /// `robot` is `None` for the built-in robot. One pass: a path that itself holds
+    /// one of the names is not rewritten.
     pub fn naming_files(self, floor: &Path, robot: Option<&Path>) -> Error {
         let name = |message: String| {
-            let message = message.replace("floor.toml", &floor.display().to_string());
-            match robot {
-                Some(robot) => message.replace("robot.toml", &robot.display().to_string()),
-                None => message,
+            let (floor, robot) = (
+                floor.display().to_string(),
+                robot.map(|r| r.display().to_string()),
+            );
+            let mut out = String::with_capacity(message.len());
+            let mut rest = message.as_str();
+            loop {
+                let at_floor = rest.find("floor.toml");
+                let at_robot = robot.as_ref().and(rest.find("robot.toml"));
+                let (at, with) = match (at_floor, at_robot) {
+                    (Some(f), Some(r)) if r < f => (r, robot.as_deref().unwrap_or_default()),
+                    (Some(f), _) => (f, floor.as_str()),
+                    (None, Some(r)) => (r, robot.as_deref().unwrap_or_default()),
+                    (None, None) => break,
+                };
+                out.push_str(&rest[..at]);
+                out.push_str(with);
+                // Both names are ten bytes long.
+                rest = &rest[at + "floor.toml".len()..];
             }
+            out.push_str(rest);
+            out
         };
         match self {
             Error::Calibration(m) => Error::Calibration(name(m)),
             Error::Tracking(m) => Error::Tracking(name(m)),
+            Error::InvalidArgument { flag, message } => Error::InvalidArgument {
+                flag,
+                message: name(message),
+            },
             e => e,
         }
     }
@@ -153,3 +175,43 @@ impl Error {
 
 /// The library's result type.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_generic_file_names_become_the_users_once() {
+        let e = Error::Calibration(
+            "check blocks.color in floor.toml; see robot.toml and floor.toml's units".into(),
+        );
+        let named = e.naming_files(
+            Path::new("lab/robot.toml.d/floor.toml"),
+            Some(Path::new("srs5.toml")),
+        );
+        assert_eq!(
+            named.to_string(),
+            "calibration: check blocks.color in lab/robot.toml.d/floor.toml; see srs5.toml and lab/robot.toml.d/floor.toml's units"
+        );
+        // The built-in robot has no file: its name stays.
+        let e = Error::Tracking("check [markers] in robot.toml".into());
+        assert_eq!(
+            e.naming_files(Path::new("f.toml"), None).to_string(),
+            "tracking: check [markers] in robot.toml"
+        );
+        // Advice in a flag's error too; other errors are left as they are.
+        let e = Error::InvalidArgument {
+            flag: "--calib".into(),
+            message: "give [camera] focal_px in floor.toml".into(),
+        };
+        assert!(e
+            .naming_files(Path::new("x/lab.toml"), None)
+            .to_string()
+            .ends_with("in x/lab.toml"));
+        let e = Error::Batch("floor.toml".into());
+        assert_eq!(
+            e.naming_files(Path::new("x"), None).to_string(),
+            Error::Batch("floor.toml".into()).to_string()
+        );
+    }
+}

@@ -438,7 +438,11 @@ fn run_batch(
                 Ok(s) => {
                     if s.velocity.is_none() {
                         eprintln!("warning: {}", no_velocity(&format!("trial {}", row.label)));
-                        status.push_str(", no cycle velocity (give its freq_hz)");
+                        status.push_str(if row.freq_hz.is_some() {
+                            ", no cycle velocity (no whole gait cycle tracked)"
+                        } else {
+                            ", no cycle velocity (give its freq_hz)"
+                        });
                     }
                     summaries.push((path, row.label.clone(), s))
                 }

@@ -346,9 +346,9 @@ pub fn run(
     let frequency = match options.freq_hz {
         Some(f) => Some((f, FrequencySource::Given)),
         None => {
-            // The body's shape on the floor (every band's floor point), which a
-            // gait repeats once per cycle; frames missing a band are bridged.
-            let shapes: Vec<Option<Vec<Point2<f64>>>> = frames
+            // The body's shape on the floor (each band's floor point where it was
+            // placed), which a gait repeats once per cycle.
+            let shapes: Vec<Vec<Option<Point2<f64>>>> = frames
                 .iter()
                 .map(|f| {
                     f.bands
@@ -357,13 +357,7 @@ pub fn run(
                         .collect()
                 })
                 .collect();
-            let signal = motion::fill_gaps(&shapes, |a, b, f| {
-                a.iter()
-                    .zip(b)
-                    .map(|(p, q)| Point2::from(p.coords.lerp(&q.coords, f)))
-                    .collect::<Vec<_>>()
-            });
-            let estimated = signal.and_then(|s| motion::estimate_frequency_on_floor(&s, fps));
+            let estimated = motion::estimate_frequency_on_floor(&shapes, fps);
             if estimated.is_none() {
                 warnings.push(
                     "no gait period found in the body's shape on the floor (give --freq): no cycle velocity"

@@ -248,13 +248,16 @@ fn an_unwritable_output_folder_is_refused_before_the_work() -> TestResult {
     // It names the folder asked for (here its parent, the file in the way), not a
     // staging folder beside it.
     assert!(
-        stderr.contains(&format!("cannot write {}", blocker.display())),
+        stderr.contains(&format!("cannot write {}: ", blocker.display())),
         "{stderr}"
     );
     assert!(!stderr.contains(".tmp-"), "{stderr}");
     assert_eq!(std::fs::read_to_string(&blocker)?, "x");
     // A folder that exists but takes no new entries (even for root): the message
     // names the folder asked for, not the staging folder that could not be made.
+    if !Path::new("/proc/self").exists() {
+        return Ok(()); // not Linux: no such folder to try
+    }
     let stderr = refused_out(Path::new("/proc/srs-track-test-report"));
     assert!(
         stderr.contains("cannot write /proc/srs-track-test-report:"),

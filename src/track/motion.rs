@@ -183,45 +183,92 @@ pub fn savitzky_golay_velocity(values: &[f64], fps: f64, window: usize) -> Vec<f
 /// The gait frequency (Hz) of a periodic shape signal sampled at `fps` (one vector of
 /// values per frame); `None` when no period shows up at least 1.5 times in the clip.
 pub fn estimate_frequency(signal: &[Vec<f64>], fps: f64) -> Option<f64> {
-    frequency_of(signal.len(), fps, |a, b| {
-        signal[a]
-            .iter()
-            .zip(&signal[b])
-            .map(|(x, y)| (x - y) * (x - y))
-            .sum()
+    // The signal's spread about its mean: a D far below it is rounding, not a shape.
+    let n = signal.len().max(1) as f64;
+    let width = signal.first().map_or(0, Vec::len);
+    let mean: Vec<f64> = (0..width)
+        .map(|j| signal.iter().map(|v| v[j]).sum::<f64>() / n)
+        .collect();
+    let spread = signal
+        .iter()
+        .map(|v| {
+            v.iter()
+                .zip(&mean)
+                .map(|(x, m)| (x - m) * (x - m))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / n;
+    frequency_of(signal.len(), fps, spread, |a, b| {
+        Some(
+            signal[a]
+                .iter()
+                .zip(&signal[b])
+                .map(|(x, y)| (x - y) * (x - y))
+                .sum(),
+        )
     })
 }
 
-/// The gait frequency (Hz) of a body's shape on the floor, one shape per frame (the
-/// bands' floor points, in order), sampled at `fps`: [`estimate_frequency`] with the
-/// squared distance between two shapes taken after the best rigid motion of the
-/// floor's plane between them (each centred on its centroid, then turned: 2D
-/// Procrustes), so that a body whose heading drifts still repeats. `None` as there.
-pub fn estimate_frequency_on_floor(shapes: &[Vec<Point2<f64>>], fps: f64) -> Option<f64> {
-    let centred: Vec<Vec<Vector2<f64>>> = shapes
-        .iter()
-        .map(|s| {
-            let c = s.iter().map(|p| p.coords).sum::<Vector2<f64>>() / s.len().max(1) as f64;
-            s.iter().map(|p| p.coords - c).collect()
-        })
-        .collect();
-    frequency_of(centred.len(), fps, |a, b| {
-        let (p, q) = (&centred[a], &centred[b]);
+/// The gait frequency (Hz) of a body's shape on the floor, one shape per frame (each
+/// band's floor point, `None` where the band was not placed), sampled at `fps`:
+/// [`estimate_frequency`] with the distance between two shapes taken over the bands
+/// placed in both, after the best rigid motion of the floor's plane between them
+/// (each centred on the centroid of those bands, then turned: 2D Procrustes), per
+/// band, so that a body whose heading drifts still repeats and a band hidden for a
+/// while costs only its own share. Pairs with fewer than three bands in common are
+/// left out. `None` as there.
+pub fn estimate_frequency_on_floor(shapes: &[Vec<Option<Point2<f64>>>], fps: f64) -> Option<f64> {
+    let common = |a: usize, b: usize| -> Vec<(Vector2<f64>, Vector2<f64>)> {
+        shapes[a]
+            .iter()
+            .zip(&shapes[b])
+            .filter_map(|(p, q)| Some((p.as_ref()?.coords, q.as_ref()?.coords)))
+            .collect()
+    };
+    // The shapes' size: mean squared distance of a band from its frame's centroid.
+    let (mut size, mut bands) = (0.0, 0usize);
+    for shape in shapes {
+        let points: Vec<Vector2<f64>> = shape.iter().flatten().map(|p| p.coords).collect();
+        if let Some(c) =
+            (!points.is_empty()).then(|| points.iter().sum::<Vector2<f64>>() / points.len() as f64)
+        {
+            size += points.iter().map(|p| (p - c).norm_squared()).sum::<f64>();
+            bands += points.len();
+        }
+    }
+    let size = size / bands.max(1) as f64;
+    frequency_of(shapes.len(), fps, size, |a, b| {
+        let pairs = common(a, b);
+        if pairs.len() < 3 {
+            return None;
+        }
+        let m = pairs.len() as f64;
+        let cp = pairs.iter().map(|(p, _)| p).sum::<Vector2<f64>>() / m;
+        let cq = pairs.iter().map(|(_, q)| q).sum::<Vector2<f64>>() / m;
         let (mut dot, mut cross, mut norms) = (0.0, 0.0, 0.0);
-        for (u, v) in p.iter().zip(q) {
-            dot += u.dot(v);
+        for (p, q) in &pairs {
+            let (u, v) = (p - cp, q - cq);
+            dot += u.dot(&v);
             cross += u.x * v.y - u.y * v.x;
             norms += u.norm_squared() + v.norm_squared();
         }
-        (norms - 2.0 * dot.hypot(cross)).max(0.0)
+        Some((norms - 2.0 * dot.hypot(cross)).max(0.0) / m)
     })
 }
 
-/// [`estimate_frequency`] over `n` frames whose shapes differ by `distance(a, b)`.
-/// Lags up to [`MAX_PERIOD_S`], each `D(k)` a mean over at most [`MAX_PAIRS`] pairs
-/// of frames evenly spread over the clip: the work does not grow with the clip's
-/// length squared.
-fn frequency_of(n: usize, fps: f64, distance: impl Fn(usize, usize) -> f64) -> Option<f64> {
+/// [`estimate_frequency`] over `n` frames whose shapes differ by `distance(a, b)`
+/// (`None`: not comparable, left out), `spread` the shapes' own size in the same
+/// units (a `D` below a billionth of it is rounding: no period). Lags up to
+/// [`MAX_PERIOD_S`], each `D(k)` a mean over at most [`MAX_PAIRS`] pairs of frames
+/// evenly spread over the clip: the work does not grow with the clip's length
+/// squared.
+fn frequency_of(
+    n: usize,
+    fps: f64,
+    spread: f64,
+    distance: impl Fn(usize, usize) -> Option<f64>,
+) -> Option<f64> {
     let max_lag = ((n as f64 / 1.5) as usize).min((MAX_PERIOD_S * fps) as usize);
     if max_lag < 4 {
         return None;
@@ -232,10 +279,19 @@ fn frequency_of(n: usize, fps: f64, distance: impl Fn(usize, usize) -> f64) -> O
             let step = pairs.div_ceil(MAX_PAIRS).max(1);
             let (sum, count) = (0..pairs)
                 .step_by(step)
-                .fold((0.0, 0usize), |(s, c), t| (s + distance(t, t + k), c + 1));
-            sum / count.max(1) as f64
+                .filter_map(|t| distance(t, t + k))
+                .fold((0.0, 0usize), |(s, c), v| (s + v, c + 1));
+            if count == 0 {
+                f64::NAN
+            } else {
+                sum / count as f64
+            }
         })
         .collect();
+    // A lag no pair of frames could measure, or no shape beyond rounding: no period.
+    if d[1..].iter().any(|v| !v.is_finite()) {
+        return None;
+    }
     // The highest D at lags up to each lag.
     let peak: Vec<f64> = d
         .iter()
@@ -244,7 +300,7 @@ fn frequency_of(n: usize, fps: f64, distance: impl Fn(usize, usize) -> f64) -> O
             Some(*high)
         })
         .collect();
-    if peak[max_lag].is_nan() || peak[max_lag] <= 0.0 {
+    if !spread.is_finite() || peak[max_lag] <= 1e-9 * spread {
         return None;
     }
     let dip = |k: usize| d[k] < d[k - 1] && d[k] <= d[k + 1] && d[k] < PERIOD_DIP * peak[k];
@@ -310,8 +366,14 @@ mod tests {
     }
 
     /// A travelling wave along a 13-band body, `period` frames long, whose heading
-    /// turns and whose centroid moves, with millimetre noise (floor units: cm).
-    fn wave(frames: usize, period: f64, wave: bool, seed: u64) -> Vec<Vec<Point2<f64>>> {
+    /// turns and whose centroid moves, with `noise` cm either way (floor units: cm).
+    fn wave(
+        frames: usize,
+        period: f64,
+        wave: bool,
+        seed: u64,
+        noise_cm: f64,
+    ) -> Vec<Vec<Option<Point2<f64>>>> {
         let mut state = seed;
         let mut noise = move || {
             // xorshift: a few millimetres either way.
@@ -334,14 +396,17 @@ mod tests {
                         } else {
                             0.0
                         };
-                        let local = Vector2::new(along + 0.6 * noise(), across + 0.6 * noise());
-                        Point2::from(
+                        let local = Vector2::new(
+                            along + 2.0 * noise_cm * noise(),
+                            across + 2.0 * noise_cm * noise(),
+                        );
+                        Some(Point2::from(
                             centre
                                 + Vector2::new(
                                     cos * local.x - sin * local.y,
                                     sin * local.x + cos * local.y,
                                 ),
-                        )
+                        ))
                     })
                     .collect()
             })
@@ -354,10 +419,13 @@ mod tests {
         // pairs each, about 2.7 million distances, not 7.8 billion.
         let frames = 108_000;
         let calls = std::cell::Cell::new(0usize);
-        let f = frequency_of(frames, 30.0, |a, b| {
+        let f = frequency_of(frames, 30.0, 1.0, |a, b| {
             calls.set(calls.get() + 1);
             let phase = |t: usize| std::f64::consts::TAU * t as f64 / 30.0;
-            (phase(a).sin() - phase(b).sin()).powi(2) + (phase(a).cos() - phase(b).cos()).powi(2)
+            Some(
+                (phase(a).sin() - phase(b).sin()).powi(2)
+                    + (phase(a).cos() - phase(b).cos()).powi(2),
+            )
         })
         .expect("a period");
         assert!((f - 1.0).abs() < 1e-3, "{f}");
@@ -368,20 +436,42 @@ mod tests {
     fn frequency_of_a_travelling_wave_on_the_floor() {
         // A sidewinding-like wave, 1 Hz at 30 fps, turning and moving across the floor.
         for (period, seed) in [(30.0, 1), (45.0, 2), (24.0, 3)] {
-            let f = estimate_frequency_on_floor(&wave(180, period, true, seed), 30.0)
+            let f = estimate_frequency_on_floor(&wave(180, period, true, seed, 0.3), 30.0)
                 .expect("a period");
             let truth = 30.0 / period;
             assert!((f - truth).abs() / truth < 0.005, "{truth} Hz: {f}");
         }
-        // A shape that does not change (only noise) has no period; nor do four frames.
+        // A band never placed, and another missing in every third frame, cost only
+        // their share: the period is still found.
+        let mut gappy = wave(180, 30.0, true, 6, 0.3);
+        for (t, shape) in gappy.iter_mut().enumerate() {
+            shape[12] = None;
+            if t % 3 == 0 {
+                shape[5] = None;
+            }
+        }
+        let f = estimate_frequency_on_floor(&gappy, 30.0).expect("a period");
+        assert!((f - 1.0).abs() < 0.005, "{f}");
+        // A shape that does not change (only noise, or exactly: a straight body
+        // turning and moving, whose D is rounding) has no period; nor do four frames,
+        // nor frames with fewer than three bands.
         assert_eq!(
-            estimate_frequency_on_floor(&wave(180, 30.0, false, 4), 30.0),
+            estimate_frequency_on_floor(&wave(180, 30.0, false, 4, 0.3), 30.0),
             None
         );
         assert_eq!(
-            estimate_frequency_on_floor(&wave(4, 2.0, true, 5), 30.0),
+            estimate_frequency_on_floor(&wave(180, 30.0, false, 7, 0.0), 30.0),
             None
         );
+        assert_eq!(
+            estimate_frequency_on_floor(&wave(4, 2.0, true, 5, 0.3), 30.0),
+            None
+        );
+        let sparse: Vec<Vec<Option<Point2<f64>>>> = wave(180, 30.0, true, 8, 0.3)
+            .into_iter()
+            .map(|s| s.into_iter().take(2).collect())
+            .collect();
+        assert_eq!(estimate_frequency_on_floor(&sparse, 30.0), None);
     }
 
     #[test]
