@@ -4,15 +4,16 @@
 //! - **Smoothed velocity** ([`savitzky_golay_velocity`]): the derivative of a
 //!   quadratic fitted by least squares to a centred window of frames (Savitzky–Golay,
 //!   order 2); at the clip's ends the window is shifted inside the clip.
-//! - **Gait frequency** ([`estimate_frequency`]): the shape of a gait repeats once
-//!   per cycle, so the mean squared difference of the body's joint values between
-//!   frames `k` apart, `D(k)`, dips at the period: the first lag at which `D` has a
-//!   local minimum below [`PERIOD_DIP`] of its highest value at shorter lags is the
-//!   period, refined by a parabola through its neighbours and by the dips at its
-//!   multiples. A tracked body's joints are noisy (and two shapes a view cannot tell
-//!   apart may swap), so `D` does not fall to zero at the period: on the sidewinding
-//!   sample it dips to 0.26–0.38 of the peak before it, where a body whose shape
-//!   does not repeat has no such dip (its `D` grows with the lag).
+//! - **Gait frequency** ([`estimate_frequency_on_floor`]): the shape of a gait
+//!   repeats once per cycle, so the mean squared difference of the body's shape on
+//!   the floor between frames `k` apart, `D(k)`, dips at the period: the first lag at
+//!   which `D` has a local minimum below [`PERIOD_DIP`] of its highest value at
+//!   shorter lags is the period, refined by a parabola through its neighbours and by
+//!   the dips at its multiples. A tracked body's bands are noisy and a misplaced tail
+//!   adds its own error, so `D` does not fall to zero at the period; a body whose
+//!   shape does not repeat has no such dip (its `D` grows with the lag, or is flat).
+//!   The fitted joints are no signal for it: two shapes a view cannot tell apart
+//!   swap in them.
 //! - **Travelling velocity** ([`cycle_velocity`]): the centroid's displacement over
 //!   each whole gait cycle from the first frame, divided by the period; the mean over
 //!   cycles and its standard deviation across them (PRODUCT.md).
@@ -180,44 +181,15 @@ pub fn savitzky_golay_velocity(values: &[f64], fps: f64, window: usize) -> Vec<f
         .collect()
 }
 
-/// The gait frequency (Hz) of a periodic shape signal sampled at `fps` (one vector of
-/// values per frame); `None` when no period shows up at least 1.5 times in the clip.
-pub fn estimate_frequency(signal: &[Vec<f64>], fps: f64) -> Option<f64> {
-    // The signal's spread about its mean: a D far below it is rounding, not a shape.
-    let n = signal.len().max(1) as f64;
-    let width = signal.first().map_or(0, Vec::len);
-    let mean: Vec<f64> = (0..width)
-        .map(|j| signal.iter().map(|v| v[j]).sum::<f64>() / n)
-        .collect();
-    let spread = signal
-        .iter()
-        .map(|v| {
-            v.iter()
-                .zip(&mean)
-                .map(|(x, m)| (x - m) * (x - m))
-                .sum::<f64>()
-        })
-        .sum::<f64>()
-        / n;
-    frequency_of(signal.len(), fps, spread, |a, b| {
-        Some(
-            signal[a]
-                .iter()
-                .zip(&signal[b])
-                .map(|(x, y)| (x - y) * (x - y))
-                .sum(),
-        )
-    })
-}
-
 /// The gait frequency (Hz) of a body's shape on the floor, one shape per frame (each
-/// band's floor point, `None` where the band was not placed), sampled at `fps`:
-/// [`estimate_frequency`] with the distance between two shapes taken over the bands
+/// band's floor point, `None` where the band was not placed), sampled at `fps`;
+/// `None` when no period shows up at least 1.5 times in the clip. The distance
+/// between two shapes is taken over the bands
 /// placed in both, after the best rigid motion of the floor's plane between them
 /// (each centred on the centroid of those bands, then turned: 2D Procrustes), per
 /// band, so that a body whose heading drifts still repeats and a band hidden for a
 /// while costs only its own share. Pairs with fewer than three bands in common are
-/// left out. `None` as there.
+/// left out.
 pub fn estimate_frequency_on_floor(shapes: &[Vec<Option<Point2<f64>>>], fps: f64) -> Option<f64> {
     let common = |a: usize, b: usize| -> Vec<(Vector2<f64>, Vector2<f64>)> {
         shapes[a]
@@ -257,7 +229,7 @@ pub fn estimate_frequency_on_floor(shapes: &[Vec<Option<Point2<f64>>>], fps: f64
     })
 }
 
-/// [`estimate_frequency`] over `n` frames whose shapes differ by `distance(a, b)`
+/// The gait frequency (Hz) of `n` frames at `fps` whose shapes differ by `distance(a, b)`
 /// (`None`: not comparable, left out), `spread` the shapes' own size in the same
 /// units (a `D` below a billionth of it is rounding: no period). Lags up to
 /// [`MAX_PERIOD_S`], each `D(k)` a mean over at most [`MAX_PAIRS`] pairs of frames
@@ -348,6 +320,20 @@ mod tests {
         }
     }
 
+    /// [`frequency_of`] on vectors of values, plain squared differences.
+    fn frequency_of_signal(signal: &[Vec<f64>], fps: f64) -> Option<f64> {
+        let spread = signal.iter().flatten().map(|x| x * x).sum::<f64>() / signal.len() as f64;
+        frequency_of(signal.len(), fps, spread, |a, b| {
+            Some(
+                signal[a]
+                    .iter()
+                    .zip(&signal[b])
+                    .map(|(x, y)| (x - y) * (x - y))
+                    .sum(),
+            )
+        })
+    }
+
     #[test]
     fn frequency_of_a_periodic_shape() {
         let fps = 30.0;
@@ -358,11 +344,11 @@ mod tests {
                     vec![p.sin(), (2.0 * p).cos() * 0.3, (p + 1.0).sin()]
                 })
                 .collect();
-            let f = estimate_frequency(&signal, fps).expect("a period");
+            let f = frequency_of_signal(&signal, fps).expect("a period");
             assert!((f - freq).abs() / freq < 0.003, "{freq}: {f}");
         }
         let flat = vec![vec![1.0, 2.0]; 100];
-        assert_eq!(estimate_frequency(&flat, fps), None);
+        assert_eq!(frequency_of_signal(&flat, fps), None);
     }
 
     /// A travelling wave along a 13-band body, `period` frames long, whose heading
