@@ -201,7 +201,6 @@ fn lost(record: &FrameTrack) -> FrameTrack {
         bands: vec![None; record.bands.len()],
         centroid: None,
         contacts: None,
-        joints: None,
         fit_rms_px: None,
         tipping: false,
         ..record.clone()

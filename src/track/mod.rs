@@ -13,7 +13,6 @@ use crate::calibration::FloorCalibration;
 use crate::camera::Camera;
 use crate::config::{FloorLayout, Rgb, RobotSpec};
 use crate::error::{Error, Result};
-use crate::model::kinematics::SectionJoints;
 use crate::model::predict::{self, BodySamples};
 use crate::video::{Frame, FrameSource};
 
@@ -100,8 +99,6 @@ pub struct FrameTrack {
     pub centroid: Option<Point2<f64>>,
     /// Number of separate stretches of skin on the floor; `None` if the fit failed.
     pub contacts: Option<usize>,
-    /// The fitted joints (for the gait frequency).
-    pub joints: Option<Vec<SectionJoints>>,
     /// RMS image residual of the body fit (px).
     pub fit_rms_px: Option<f64>,
     /// Whether the body was fitted as tipping over (on its lowest point only)
@@ -743,7 +740,6 @@ impl Tracker {
             bands: vec![None; n],
             centroid: None,
             contacts: None,
-            joints: None,
             fit_rms_px: None,
             tipping: false,
         };
@@ -889,7 +885,6 @@ impl Tracker {
             bands,
             centroid: Some(Point2::from(sum * self.units_per_metre / n as f64)),
             contacts: Some(contacts),
-            joints: Some(fit.state.joints.clone()),
             fit_rms_px: Some(fit.rms_px),
             tipping: fit.rest == Rest::Lowest,
         }
