@@ -121,30 +121,7 @@ impl Error {
     /// `robot` is `None` for the built-in robot. One pass: a path that itself holds
     /// one of the names is not rewritten.
     pub fn naming_files(self, floor: &Path, robot: Option<&Path>) -> Error {
-        let name = |message: String| {
-            let (floor, robot) = (
-                floor.display().to_string(),
-                robot.map(|r| r.display().to_string()),
-            );
-            let mut out = String::with_capacity(message.len());
-            let mut rest = message.as_str();
-            loop {
-                let at_floor = rest.find("floor.toml");
-                let at_robot = robot.as_ref().and(rest.find("robot.toml"));
-                let (at, with) = match (at_floor, at_robot) {
-                    (Some(f), Some(r)) if r < f => (r, robot.as_deref().unwrap_or_default()),
-                    (Some(f), _) => (f, floor.as_str()),
-                    (None, Some(r)) => (r, robot.as_deref().unwrap_or_default()),
-                    (None, None) => break,
-                };
-                out.push_str(&rest[..at]);
-                out.push_str(with);
-                // Both names are ten bytes long.
-                rest = &rest[at + "floor.toml".len()..];
-            }
-            out.push_str(rest);
-            out
-        };
+        let name = |message: String| naming_files(&message, floor, robot);
         match self {
             Error::Calibration(m) => Error::Calibration(name(m)),
             Error::Tracking(m) => Error::Tracking(name(m)),
@@ -175,6 +152,33 @@ impl Error {
 
 /// The library's result type.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// `message` with the generic names `floor.toml` and `robot.toml` replaced by the
+/// files the user gave ([`Error::naming_files`]; also for warnings), in one pass.
+pub fn naming_files(message: &str, floor: &Path, robot: Option<&Path>) -> String {
+    let (floor, robot) = (
+        floor.display().to_string(),
+        robot.map(|r| r.display().to_string()),
+    );
+    let mut out = String::with_capacity(message.len());
+    let mut rest = message;
+    loop {
+        let at_floor = rest.find("floor.toml");
+        let at_robot = robot.as_ref().and(rest.find("robot.toml"));
+        let (at, with) = match (at_floor, at_robot) {
+            (Some(f), Some(r)) if r < f => (r, robot.as_deref().unwrap_or_default()),
+            (Some(f), _) => (f, floor.as_str()),
+            (None, Some(r)) => (r, robot.as_deref().unwrap_or_default()),
+            (None, None) => break,
+        };
+        out.push_str(&rest[..at]);
+        out.push_str(with);
+        // Both names are ten bytes long.
+        rest = &rest[at + "floor.toml".len()..];
+    }
+    out.push_str(rest);
+    out
+}
 
 #[cfg(test)]
 mod tests {

@@ -699,7 +699,7 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
         },
     );
     bar.finish_and_clear();
-    let trial = match result {
+    let mut trial = match result {
         Ok(t) => t,
         Err(e) => {
             if let Some(o) = overlay {
@@ -708,6 +708,9 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
             return Err(e.naming_files(calib, args.robot.as_deref()));
         }
     };
+    for w in &mut trial.warnings {
+        *w = srs_track::error::naming_files(w, calib, args.robot.as_deref());
+    }
     let prediction = match prediction {
         Some(handle) => match handle.join() {
             Ok(Ok(p)) => Some(p),
@@ -875,7 +878,7 @@ fn run_calibrate(input: &Path, calib: &Path, out: Option<PathBuf>) -> Result<(),
             ))
     );
     for w in &calibration.warnings {
-        println!("note: {w}");
+        println!("note: {}", srs_track::error::naming_files(w, calib, None));
     }
     println!("wrote {}", out.display());
     Ok(())
