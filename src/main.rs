@@ -854,8 +854,12 @@ fn run_calibrate(input: &Path, calib: &Path, out: Option<PathBuf>) -> Result<(),
     let report_dir = report::ReportDir::begin(&out, &report::calibration::CALIBRATION_FILES)?;
     let frame_index = layout.camera.as_ref().and_then(|c| c.frame).unwrap_or(0);
     let frame = video::read_frame(input, frame_index)?;
-    let calibration =
+    let mut calibration =
         calibration::calibrate(&frame, &layout).map_err(|e| e.naming_files(calib, None))?;
+    // The warnings name the user's floor file, in calibration.json as on stdout.
+    for w in &mut calibration.warnings {
+        *w = srs_track::error::naming_files(w, calib, None);
+    }
     report::calibration::write(
         &calibration,
         &layout,
@@ -878,7 +882,7 @@ fn run_calibrate(input: &Path, calib: &Path, out: Option<PathBuf>) -> Result<(),
             ))
     );
     for w in &calibration.warnings {
-        println!("note: {}", srs_track::error::naming_files(w, calib, None));
+        println!("note: {w}");
     }
     println!("wrote {}", out.display());
     Ok(())

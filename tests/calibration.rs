@@ -268,3 +268,57 @@ fn blocks_off_the_layout_and_layout_blocks_out_of_view_are_reported() -> TestRes
     assert_eq!(cal.warnings.len(), 2, "{:?}", cal.warnings);
     Ok(())
 }
+
+/// A left-handed layout (the board's Y mirrored) puts the camera below the floor; the
+/// warning that says so names the user's layout file, on stdout and in
+/// `calibration.json` alike.
+#[test]
+fn the_below_the_floor_warning_names_the_users_layout_file() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let board = std::fs::read_to_string(repo_path("tests/data/charuco/floor.toml"))?;
+    let mirrored: String = board
+        .lines()
+        .map(|line| match line.strip_prefix("center = [") {
+            Some(rest) => {
+                let (x, y) = rest
+                    .trim_end_matches(']')
+                    .split_once(", ")
+                    .unwrap_or(("", ""));
+                let y: f64 = y.parse().unwrap_or(f64::NAN);
+                format!("center = [{x}, {}]\n", -y)
+            }
+            None => format!("{line}\n"),
+        })
+        .collect();
+    let layout = dir.path().join("board-mirrored.toml");
+    std::fs::write(&layout, mirrored)?;
+    let out = dir.path().join("report");
+    let assert = common::srs_track()
+        .arg("calibrate")
+        .arg(repo_path("tests/data/charuco/img_00.jpg"))
+        .arg("--calib")
+        .arg(&layout)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let stdout = String::from_utf8_lossy(&assert.get_output().stdout).into_owned();
+    let named = format!("are {}'s X and Y left-handed", layout.display());
+    assert!(stdout.contains(&named), "{stdout}");
+    let cal: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json"))?)?;
+    let warnings = cal["warnings"].as_array().ok_or("warnings")?;
+    assert!(
+        warnings
+            .iter()
+            .any(|w| w.as_str().is_some_and(|w| w.contains(&named))),
+        "{warnings:?}"
+    );
+    assert!(
+        !warnings
+            .iter()
+            .any(|w| w.as_str().is_some_and(|w| w.contains("floor.toml"))),
+        "{warnings:?}"
+    );
+    Ok(())
+}
