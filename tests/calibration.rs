@@ -275,23 +275,7 @@ fn blocks_off_the_layout_and_layout_blocks_out_of_view_are_reported() -> TestRes
 #[test]
 fn the_below_the_floor_warning_names_the_users_layout_file() -> TestResult {
     let dir = tempfile::tempdir()?;
-    let board = std::fs::read_to_string(repo_path("tests/data/charuco/floor.toml"))?;
-    let mirrored: String = board
-        .lines()
-        .map(|line| match line.strip_prefix("center = [") {
-            Some(rest) => {
-                let (x, y) = rest
-                    .trim_end_matches(']')
-                    .split_once(", ")
-                    .unwrap_or(("", ""));
-                let y: f64 = y.parse().unwrap_or(f64::NAN);
-                format!("center = [{x}, {}]\n", -y)
-            }
-            None => format!("{line}\n"),
-        })
-        .collect();
-    let layout = dir.path().join("board-mirrored.toml");
-    std::fs::write(&layout, mirrored)?;
+    let layout = common::mirrored_board_layout(dir.path())?;
     let out = dir.path().join("report");
     let assert = common::srs_track()
         .arg("calibrate")

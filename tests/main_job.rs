@@ -221,6 +221,31 @@ fn no_blocks_or_no_bands_fail_the_analysis() -> TestResult {
     Ok(())
 }
 
+/// A left-handed layout puts the camera below the floor: the main job stops there,
+/// naming the user's layout file, rather than tracking with a camera upside down.
+#[test]
+fn a_camera_below_the_floor_fails_the_analysis() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("report");
+    let layout = common::mirrored_board_layout(dir.path())?;
+    let photo = repo_path("tests/data/charuco/img_00.jpg");
+    let (code, stderr) = refused(
+        &[
+            &photo.display().to_string(),
+            "--calib",
+            &layout.display().to_string(),
+        ],
+        &out,
+    );
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("below the floor"), "{stderr}");
+    assert!(
+        stderr.contains(&format!("are {}'s X and Y", layout.display())),
+        "{stderr}"
+    );
+    Ok(())
+}
+
 #[test]
 fn an_unwritable_output_folder_is_refused_before_the_work() -> TestResult {
     let dir = tempfile::tempdir()?;

@@ -275,6 +275,13 @@ impl Tracker {
                 message: "the calibration found no camera pose (the view is too close to straight down to estimate the focal length); give [camera] focal_px in floor.toml so bands above the floor can be placed".into(),
             }
         })?;
+        if camera.height <= 0.0 {
+            // Bands above the floor would be placed below it, and the body fitted
+            // upside down: nothing tracked from here could be trusted.
+            return Err(Error::Calibration(
+                "the camera comes out below the floor, so the bands cannot be placed: are floor.toml's X and Y left-handed (Y must be 90° counter-clockwise from X seen from above)?".into(),
+            ));
+        }
         let camera = camera_in_metres(&camera.model, metres_per_unit);
         let m = robot.units.metres();
         let band_s: Vec<f64> = robot.markers.positions.iter().map(|s| s * m).collect();

@@ -32,3 +32,27 @@ pub fn assert_one_error_line(stderr: &str) {
     assert_eq!(lines.len(), 1, "one line on stderr, got {stderr:?}");
     assert!(lines[0].starts_with("error: "), "{stderr:?}");
 }
+
+/// The ChArUco board's layout (`tests/data/charuco/floor.toml`) with its Y mirrored,
+/// written to `dir/board-mirrored.toml`: a left-handed layout, which puts the camera
+/// below the floor.
+pub fn mirrored_board_layout(dir: &std::path::Path) -> std::io::Result<PathBuf> {
+    let board = std::fs::read_to_string(repo_path("tests/data/charuco/floor.toml"))?;
+    let mirrored: String = board
+        .lines()
+        .map(|line| match line.strip_prefix("center = [") {
+            Some(rest) => {
+                let (x, y) = rest
+                    .trim_end_matches(']')
+                    .split_once(", ")
+                    .unwrap_or(("", ""));
+                let y: f64 = y.parse().unwrap_or(f64::NAN);
+                format!("center = [{x}, {}]\n", -y)
+            }
+            None => format!("{line}\n"),
+        })
+        .collect();
+    let layout = dir.join("board-mirrored.toml");
+    std::fs::write(&layout, mirrored)?;
+    Ok(layout)
+}
