@@ -147,6 +147,11 @@ fn calibration_error(message: String) -> Error {
     Error::Calibration(message)
 }
 
+/// What a camera calibrated below the floor most likely means (the warning here, the
+/// main job's error in [`crate::track::Tracker::new`]).
+pub const LEFT_HANDED_HINT: &str =
+    "are floor.toml's X and Y left-handed (Y must be 90° counter-clockwise from X seen from above)?";
+
 /// Calibrates the floor on one frame.
 pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration> {
     if frame.width == 0
@@ -443,7 +448,9 @@ pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration
             model,
         });
     if camera.as_ref().is_some_and(|c| c.height <= 0.0) {
-        warnings.push("the camera comes out below the floor: are floor.toml's X and Y left-handed (Y must be 90° counter-clockwise from X seen from above)?".into());
+        warnings.push(format!(
+            "the camera comes out below the floor: {LEFT_HANDED_HINT}"
+        ));
     }
     let block_fits = pairs
         .iter()

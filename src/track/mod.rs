@@ -278,9 +278,10 @@ impl Tracker {
         if camera.height <= 0.0 {
             // Bands above the floor would be placed below it, and the body fitted
             // upside down: nothing tracked from here could be trusted.
-            return Err(Error::Calibration(
-                "the camera comes out below the floor, so the bands cannot be placed: are floor.toml's X and Y left-handed (Y must be 90° counter-clockwise from X seen from above)?".into(),
-            ));
+            return Err(Error::Calibration(format!(
+                "the camera comes out below the floor, so the bands cannot be placed: {}",
+                crate::calibration::LEFT_HANDED_HINT
+            )));
         }
         let camera = camera_in_metres(&camera.model, metres_per_unit);
         let m = robot.units.metres();
