@@ -237,7 +237,7 @@ impl Default for FitSettings {
 }
 
 /// [`FitSettings::default`]: a warm start from the previous frame.
-const DEFAULT_FIT: FitSettings = FitSettings {
+pub(crate) const DEFAULT_FIT: FitSettings = FitSettings {
     iterations: 12,
     floor: true,
     prior_scale: 1.0,

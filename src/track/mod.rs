@@ -143,6 +143,12 @@ impl std::fmt::Debug for Tracker {
 /// first frame's fresh start fell into.
 pub const LOOK_BACK_MARGIN: f64 = 0.02;
 
+/// A fit of a body tipping over: only its lowest point on the floor.
+const TIPPING_FIT: FitSettings = FitSettings {
+    rest: Rest::Lowest,
+    ..body::DEFAULT_FIT
+};
+
 /// F ratio a tipping body must reach over one at rest.
 const TIPPING_F: f64 = 3.9;
 
@@ -156,6 +162,29 @@ fn squared_residuals(fit: &BodyFit) -> f64 {
 fn score((fit, observed): &(BodyFit, Vec<Option<BandObservation>>)) -> f64 {
     let used = observed.iter().flatten().count();
     score_of(fit.rms_px, observed.len() - used, observed.len())
+}
+
+/// The band a fit explains worst, and its residual (px).
+fn worst_residual(fit: &BodyFit) -> Option<(usize, f64)> {
+    fit.residuals_px
+        .iter()
+        .enumerate()
+        .filter_map(|(i, e)| e.map(|e| (i, e)))
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// Whether the band centres demand a body tipping over (`tipping`) rather than
+/// the one at rest (`at_rest`), fitted to the same `observed` bands: an F test of
+/// their residuals, two more free parameters (2 and 2·bands − 14 degrees).
+fn tipping_demanded(
+    at_rest: &BodyFit,
+    tipping: &BodyFit,
+    observed: &[Option<BandObservation>],
+) -> bool {
+    let used = observed.iter().flatten().count();
+    let dof = (2 * used).saturating_sub(14).max(1) as f64;
+    let (rest, tipped) = (squared_residuals(at_rest), squared_residuals(tipping));
+    (rest - tipped) / 2.0 > TIPPING_F * tipped / dof
 }
 
 /// [`score`] of a fit of `rms_px` that leaves `missing` of `bands` unexplained.
@@ -478,47 +507,73 @@ impl Tracker {
         start: &BodyState,
         observed: &mut [Option<BandObservation>],
     ) -> Option<BodyFit> {
-        let mut fit = self.model.fit(start, observed, &FitSettings::default());
+        let all = observed.to_vec();
+        let first = self.model.fit(start, observed, &FitSettings::default());
+        let at_rest = self
+            .without_outliers(first.clone(), observed, &FitSettings::default())
+            .map(|fit| {
+                // A body at rest, or one tipping over (pivoting on its lowest
+                // point, two more degrees of freedom)? Tipping only where the bands
+                // demand it.
+                if fit.rms_px <= TIPPING_TEST_RMS_PX {
+                    return fit;
+                }
+                let tipping = self.model.fit(&fit.state, observed, &TIPPING_FIT);
+                if tipping_demanded(&fit, &tipping, observed) {
+                    tipping
+                } else {
+                    fit
+                }
+            })
+            .filter(|fit| fit.rms_px <= MAX_FIT_RMS_PX);
+        let used = |o: &[Option<BandObservation>]| o.iter().flatten().count();
+        if used(observed) == used(&all) {
+            return at_rest;
+        }
+        // Bands left out that a body tipping over may reach where the body at rest
+        // cannot (an end raised high as the body rolls onto its next facet): kept
+        // where they are explained better so.
+        let mut again = all;
+        let tipping = self.model.fit(&first.state, &again, &TIPPING_FIT);
+        let tipping = self
+            .without_outliers(tipping, &mut again, &TIPPING_FIT)
+            .filter(|fit| fit.rms_px <= MAX_FIT_RMS_PX);
+        let better = |t: &BodyFit, a: &BodyFit| {
+            used(&again) > used(observed)
+                && score_of(t.rms_px, again.len() - used(&again), again.len())
+                    < score_of(a.rms_px, observed.len() - used(observed), observed.len())
+        };
+        match (at_rest, tipping) {
+            (a, Some(t)) if a.as_ref().is_none_or(|a| better(&t, a)) => {
+                observed.copy_from_slice(&again);
+                Some(t)
+            }
+            (a, _) => a,
+        }
+    }
+
+    /// `fit` refitted with up to three bands it explains worst left out of
+    /// `observed`, one at a time, while one is off by more than [`OUTLIER_PX`];
+    /// `None` once fewer than [`MIN_BANDS`] are left.
+    fn without_outliers(
+        &self,
+        mut fit: BodyFit,
+        observed: &mut [Option<BandObservation>],
+        settings: &FitSettings,
+    ) -> Option<BodyFit> {
         for _ in 0..3 {
-            let worst = fit
-                .residuals_px
-                .iter()
-                .enumerate()
-                .filter_map(|(i, e)| e.map(|e| (i, e)))
-                .max_by(|a, b| a.1.total_cmp(&b.1));
-            match worst {
+            match worst_residual(&fit) {
                 Some((i, e)) if e > OUTLIER_PX => {
                     observed[i] = None;
                     if observed.iter().flatten().count() < MIN_BANDS {
                         return None;
                     }
-                    fit = self
-                        .model
-                        .fit(&fit.state, observed, &FitSettings::default());
+                    fit = self.model.fit(&fit.state, observed, settings);
                 }
                 _ => break,
             }
         }
-        // A body at rest, or one tipping over (pivoting on its lowest point, two
-        // more degrees of freedom)? Tipping only where the bands demand it: an F
-        // test of the band centres' residuals (2 and 2·bands − 14 degrees).
-        if fit.rms_px > TIPPING_TEST_RMS_PX {
-            let tipping = self.model.fit(
-                &fit.state,
-                observed,
-                &FitSettings {
-                    rest: Rest::Lowest,
-                    ..FitSettings::default()
-                },
-            );
-            let used = observed.iter().flatten().count();
-            let dof = (2 * used).saturating_sub(14).max(1) as f64;
-            let (at_rest, tipped) = (squared_residuals(&fit), squared_residuals(&tipping));
-            if (at_rest - tipped) / 2.0 > TIPPING_F * tipped / dof {
-                fit = tipping;
-            }
-        }
-        (fit.rms_px <= MAX_FIT_RMS_PX).then_some(fit)
+        Some(fit)
     }
 
     /// Measures and fits one frame from the body's last state: the bands near their
@@ -1184,6 +1239,96 @@ mod tests {
         queue.close();
         assert_eq!(rx.recv_timeout(Duration::from_secs(5)), Ok(false));
         decoder.join().expect("decoder thread");
+    }
+
+    /// A tracker around `model`, with nothing tracked yet.
+    fn tracker_for(model: BodyModel) -> Tracker {
+        let n = model.band_s.len();
+        let focal_px = model.camera.k[(0, 0)];
+        Tracker {
+            band_area_m2: 2.0 * model.geometry.radius * 0.02,
+            model,
+            table: ColourTable::new(&[Rgb([242, 194, 0]), Rgb([216, 30, 30])]),
+            classes: (0..n).map(|i| if i == 0 { 2 } else { 1 }).collect(),
+            units_per_metre: 1.0,
+            state: None,
+            blur_px2: [0.0; 3],
+            predicted: vec![None; n],
+            previous: vec![None; n],
+            unseen: vec![0; n],
+            focal_px,
+            restarts: 0,
+            last_attempt: None,
+        }
+    }
+
+    /// A body tipping over, its tail raised high, fitted from where the same body
+    /// rests: at rest the fit cannot reach the raised bands (they come out as
+    /// outliers); they are kept, the body fitted tipping.
+    #[test]
+    fn bands_only_a_tipping_body_reaches_are_kept_not_left_out() {
+        // (camera tilt °, tail raised by, body turned by (rad)): tail 29 and 25 cm up.
+        for (tilt, phi, angle) in [(30.0, 0.8, 0.5), (30.0, 0.0, 0.6)] {
+            let model = body::tests::model(tilt);
+            let truth = tipped(&model, phi, angle);
+            let pose = truth.pose(model.geometry);
+            let all: Vec<Option<BandObservation>> = (0..model.band_s.len())
+                .map(|i| {
+                    model.appearance(&pose, i).map(|a| BandObservation {
+                        centre: a.centre,
+                        cov: Some(a.cov),
+                    })
+                })
+                .collect();
+            let tracker = tracker_for(model);
+            // From the last frame's body (here the truth itself), the body at rest
+            // alone leaves bands out as outliers.
+            let mut at_rest = all.clone();
+            let first = tracker.model.fit(&truth, &at_rest, &FitSettings::default());
+            let rested = tracker.without_outliers(first, &mut at_rest, &FitSettings::default());
+            let seen = all.iter().flatten().count();
+            let left_out = seen - at_rest.iter().flatten().count();
+            assert!(
+                left_out > 0,
+                "tilt {tilt}: the body at rest reached every band"
+            );
+            let mut observed = all.clone();
+            let fit = tracker.fit_checked(&truth, &mut observed).expect("a fit");
+            #[allow(clippy::print_stderr)]
+            {
+                eprintln!(
+                    "tilt {tilt}: at rest {left_out} of {seen} bands left out (rms {:?} px); kept: {:?}, {} bands, rms {:.3} px",
+                    rested.as_ref().map(|f| f.rms_px),
+                    fit.rest,
+                    observed.iter().flatten().count(),
+                    fit.rms_px
+                );
+            }
+            // At rest the frame is lost (no fit within MAX_FIT_RMS_PX) or bands are
+            // left out; tipping, it is explained with fewer left out (an outlier
+            // test on the way in may still drop one).
+            let kept_out = seen - observed.iter().flatten().count();
+            let rest_fails = rested.is_none_or(|f| f.rms_px > MAX_FIT_RMS_PX);
+            assert!(rest_fails || kept_out < left_out, "tilt {tilt}");
+            assert!(kept_out <= 1, "tilt {tilt}: {kept_out} bands left out");
+            assert_eq!(fit.rest, Rest::Lowest, "tilt {tilt}");
+            assert!(fit.rms_px < 0.5, "tilt {tilt}: rms {}", fit.rms_px);
+        }
+    }
+
+    /// `truth_state` with its last section raised by `phi` and the whole body
+    /// turned by `angle` (rad) about a horizontal axis through its lowest point.
+    fn tipped(model: &BodyModel, phi: f64, angle: f64) -> BodyState {
+        let mut state = model.lift_section(&body::tests::truth_state(model), 3, phi);
+        let lowest = |s: &BodyState| {
+            let heights = BodySamples::of(&s.pose(model.geometry)).lowest_heights(&Vector3::z());
+            heights.iter().copied().fold(f64::INFINITY, f64::min)
+        };
+        let turn = nalgebra::Rotation3::from_axis_angle(&Vector3::x_axis(), angle);
+        state.rotation = turn * state.rotation;
+        state.position = turn * state.position;
+        state.position.z -= lowest(&state);
+        state
     }
 
     #[test]
