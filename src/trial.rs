@@ -317,7 +317,7 @@ pub fn run(
     let gaps = band_gaps(&frames);
     if gaps > 0 {
         warnings.push(format!(
-            "{gaps} band gaps not bridged (longer than {} frames, or at an end of the clip; left out of tracks.csv)",
+            "{gaps} band gaps not bridged (longer than {} frames, at an end of the clip, or beyond the last band seen along the body; left out of tracks.csv)",
             track::MAX_BRIDGE_FRAMES
         ));
     }

@@ -899,7 +899,13 @@ impl Tracker {
 
     /// The frame's record from its fit: every band's floor point (measured ones
     /// mapped onto the plane of their fitted height, the others from the fitted body
-    /// and marked interpolated; only the bands `kept`), the centroid, the contacts.
+    /// and marked interpolated; only the bands `kept`, and of those unseen only the
+    /// ones between two bands seen along the body), the centroid, the contacts.
+    ///
+    /// An unseen band beyond the last one seen towards its end of the body is left
+    /// out: nothing pins it there (the last section's bend is free), and on the
+    /// synthetic trials the fitted body put such bands a median 8 to 30 cm from
+    /// where they were. The centroid still counts it where the fitted body puts it.
     fn frame_track(
         &self,
         fit: &BodyFit,
@@ -916,6 +922,9 @@ impl Tracker {
         let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
         let contacts = predict::contacts_within(&heights, CONTACT_TOLERANCE_M);
         let cam = &self.model.camera;
+        let seen = |i: &usize| observed[*i].is_some() && fitted_px[*i].is_some();
+        let between = (0..n).find(seen).zip((0..n).rev().find(seen));
+        let placed = |i: usize| kept[i] && between.is_some_and(|(a, b)| a <= i && i <= b);
         let mut sum = nalgebra::Vector2::zeros();
         let mut bands = Vec::with_capacity(n);
         for i in 0..n {
@@ -935,7 +944,7 @@ impl Tracker {
                 _ => (axis, BandStatus::Interpolated, fitted.unwrap_or_default()),
             };
             sum += floor.coords.xy();
-            bands.push(kept[i].then(|| BandTrack {
+            bands.push(placed(i).then(|| BandTrack {
                 pixel,
                 floor: Point3::from(floor.coords * self.units_per_metre),
                 status,
@@ -1314,6 +1323,57 @@ mod tests {
             assert_eq!(fit.rest, Rest::Lowest, "tilt {tilt}");
             assert!(fit.rms_px < 0.5, "tilt {tilt}: rms {}", fit.rms_px);
         }
+    }
+
+    /// Unseen bands are placed by the fitted body only between two bands seen along
+    /// it; beyond the last one seen at either end nothing pins them, and the frame's
+    /// record leaves them out.
+    #[test]
+    fn only_unseen_bands_between_seen_ones_are_interpolated() {
+        let model = body::tests::model(15.0);
+        let truth = body::tests::truth_state(&model);
+        let pose = truth.pose(model.geometry);
+        let n = model.band_s.len();
+        let unseen = [0, 5, n - 2, n - 1];
+        let observed: Vec<Option<BandObservation>> = (0..n)
+            .map(|i| {
+                let a = model
+                    .appearance(&pose, i)
+                    .filter(|_| !unseen.contains(&i))?;
+                Some(BandObservation {
+                    centre: a.centre,
+                    cov: Some(a.cov),
+                })
+            })
+            .collect();
+        let tracker = tracker_for(model);
+        let fit = tracker
+            .model
+            .fit(&truth, &observed, &FitSettings::default());
+        let fitted_px = tracker.predicted_bands(&fit.state);
+        let record = tracker.frame_track(&fit, &observed, &fitted_px, &vec![true; n], 7, 0.25);
+        let status: Vec<Option<BandStatus>> = record
+            .bands
+            .iter()
+            .map(|b| b.as_ref().map(|b| b.status))
+            .collect();
+        for (i, s) in status.iter().enumerate() {
+            let expected = match i {
+                0 => None,
+                5 => Some(BandStatus::Interpolated),
+                i if i >= n - 2 => None,
+                _ => Some(BandStatus::Detected),
+            };
+            assert_eq!(*s, expected, "band {i}: {status:?}");
+        }
+        // The interpolated band is where the body puts it: between its neighbours.
+        let floor = |i: usize| record.bands[i].as_ref().map(|b| b.floor.xy());
+        let (a, b, c) = (floor(4).unwrap(), floor(5).unwrap(), floor(6).unwrap());
+        let truth5 = tracker.model.band_point(&pose, 5).xy();
+        assert!((b - truth5).norm() < 0.002, "band 5 {b} vs truth {truth5}");
+        assert!((b - a).norm() < (c - a).norm() && (c - b).norm() < (c - a).norm());
+        // The centroid still counts every band (the unplaced ones from the body).
+        assert!(record.centroid.is_some());
     }
 
     /// `truth_state` with its last section raised by `phi` and the whole body
