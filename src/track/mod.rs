@@ -518,7 +518,17 @@ impl Tracker {
                 if fit.rms_px <= TIPPING_TEST_RMS_PX {
                     return fit;
                 }
-                let tipping = self.model.fit(&fit.state, observed, &TIPPING_FIT);
+                // Tipping from where the fit at rest put the body, and from `start`
+                // (when following, the last frame's body): a body already tipping
+                // there is pulled back onto a facet by the fit at rest, and from
+                // there the tipping fit often does not find its way back.
+                let [here, last] =
+                    [&fit.state, start].map(|from| self.model.fit(from, observed, &TIPPING_FIT));
+                let tipping = if last.rms_px < here.rms_px {
+                    last
+                } else {
+                    here
+                };
                 if tipping_demanded(&fit, &tipping, observed) {
                     tipping
                 } else {
@@ -1271,6 +1281,21 @@ mod tests {
         }
     }
 
+    /// Every band of `pose` as the image shows it, without noise.
+    fn exact_bands(
+        model: &BodyModel,
+        pose: &crate::model::kinematics::RobotPose,
+    ) -> Vec<Option<BandObservation>> {
+        (0..model.band_s.len())
+            .map(|i| {
+                model.appearance(pose, i).map(|a| BandObservation {
+                    centre: a.centre,
+                    cov: Some(a.cov),
+                })
+            })
+            .collect()
+    }
+
     /// A body tipping over, its tail raised high, fitted from where the same body
     /// rests: at rest the fit cannot reach the raised bands (they come out as
     /// outliers); they are kept, the body fitted tipping.
@@ -1281,14 +1306,7 @@ mod tests {
             let model = body::tests::model(tilt);
             let truth = tipped(&model, phi, angle);
             let pose = truth.pose(model.geometry);
-            let all: Vec<Option<BandObservation>> = (0..model.band_s.len())
-                .map(|i| {
-                    model.appearance(&pose, i).map(|a| BandObservation {
-                        centre: a.centre,
-                        cov: Some(a.cov),
-                    })
-                })
-                .collect();
+            let all = exact_bands(&model, &pose);
             let tracker = tracker_for(model);
             // From the last frame's body (here the truth itself), the body at rest
             // alone leaves bands out as outliers.
@@ -1335,17 +1353,8 @@ mod tests {
         let pose = truth.pose(model.geometry);
         let n = model.band_s.len();
         let unseen = [0, 5, n - 2, n - 1];
-        let observed: Vec<Option<BandObservation>> = (0..n)
-            .map(|i| {
-                let a = model
-                    .appearance(&pose, i)
-                    .filter(|_| !unseen.contains(&i))?;
-                Some(BandObservation {
-                    centre: a.centre,
-                    cov: Some(a.cov),
-                })
-            })
-            .collect();
+        let mut observed = exact_bands(&model, &pose);
+        unseen.iter().for_each(|&i| observed[i] = None);
         let tracker = tracker_for(model);
         let fit = tracker
             .model
@@ -1374,6 +1383,49 @@ mod tests {
         assert!((b - a).norm() < (c - a).norm() && (c - b).norm() < (c - a).norm());
         // The centroid still counts every band (the unplaced ones from the body).
         assert!(record.centroid.is_some());
+    }
+
+    /// A body tipping over, followed from the last frame's body (here the truth
+    /// itself, already tipping): the fit at rest pulls it back onto a facet, and
+    /// the tipping fit started from there stops short (an F test it does not pass);
+    /// the tipping fit started from the last frame's body finds it.
+    #[test]
+    fn a_body_already_tipping_is_followed_tipping() {
+        // (camera tilt °, tail raised by, body turned by (rad)).
+        for (tilt, phi, angle) in [(15.0, 0.6, 0.3), (30.0, 0.6, 0.3)] {
+            let model = body::tests::model(tilt);
+            let truth = tipped(&model, phi, angle);
+            let pose = truth.pose(model.geometry);
+            let all = exact_bands(&model, &pose);
+            let tracker = tracker_for(model);
+            let rest = tracker.model.fit(&truth, &all, &FitSettings::default());
+            let from_rest = tracker.model.fit(&rest.state, &all, &TIPPING_FIT);
+            assert!(
+                rest.rms_px > TIPPING_TEST_RMS_PX,
+                "tilt {tilt}: {}",
+                rest.rms_px
+            );
+            assert!(
+                !tipping_demanded(&rest, &from_rest, &all),
+                "tilt {tilt}: tipping from rest reached {} px",
+                from_rest.rms_px
+            );
+            let mut observed = all.clone();
+            let fit = tracker.fit_checked(&truth, &mut observed).expect("a fit");
+            assert_eq!(fit.rest, Rest::Lowest, "tilt {tilt}");
+            assert!(fit.rms_px < 0.05, "tilt {tilt}: rms {}", fit.rms_px);
+            assert_eq!(observed, all, "tilt {tilt}: bands left out");
+            let fitted = fit.state.pose(tracker.model.geometry);
+            for i in 0..tracker.model.band_s.len() {
+                let miss =
+                    tracker.model.band_point(&fitted, i) - tracker.model.band_point(&pose, i);
+                assert!(
+                    miss.norm() < 0.002,
+                    "tilt {tilt}: band {i} {:.1} mm off",
+                    miss.norm() * 1e3
+                );
+            }
+        }
     }
 
     /// `truth_state` with its last section raised by `phi` and the whole body
