@@ -306,3 +306,39 @@ fn the_below_the_floor_warning_names_the_users_layout_file() -> TestResult {
     );
     Ok(())
 }
+
+/// A floor fit that misses the block corners by more than an outlier block would
+/// says so (here a left-handed layout: each marker's corners mirrored); the same
+/// photo with its right layout gets no such warning.
+#[test]
+fn a_floor_fit_that_misses_its_corners_is_reported() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let frame = read_image(&repo_path("tests/data/charuco/img_00.jpg"))?;
+    let miss = "misses the block corners";
+    let mirrored = FloorLayout::load(&common::mirrored_board_layout(dir.path())?)?;
+    let cal = calibration::calibrate(&frame, &mirrored)?;
+    assert!(
+        cal.reprojection_rms_px > calibration::HIGH_RMS_PX,
+        "RMS {} px",
+        cal.reprojection_rms_px
+    );
+    let warned: Vec<&String> = cal.warnings.iter().filter(|w| w.contains(miss)).collect();
+    assert_eq!(warned.len(), 1, "{:?}", cal.warnings);
+    assert!(
+        warned[0].contains(&format!("{:.1} px", cal.reprojection_rms_px)),
+        "{warned:?}"
+    );
+    let right = FloorLayout::load(&repo_path("tests/data/charuco/floor.toml"))?;
+    let cal = calibration::calibrate(&frame, &right)?;
+    assert!(
+        cal.reprojection_rms_px < 1.0,
+        "RMS {}",
+        cal.reprojection_rms_px
+    );
+    assert!(
+        cal.warnings.iter().all(|w| !w.contains(miss)),
+        "{:?}",
+        cal.warnings
+    );
+    Ok(())
+}

@@ -32,6 +32,10 @@ use homography::FocalSource;
 /// A block whose residual exceeds this (px), and 4 × the median, is an outlier.
 pub const OUTLIER_PX: f64 = 2.0;
 
+/// A floor fit whose corners' RMS reprojection error exceeds this (px) is reported
+/// as doubtful: as far off as an outlier block, on average.
+pub const HIGH_RMS_PX: f64 = OUTLIER_PX;
+
 /// One layout block in the fit.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BlockFit {
@@ -413,6 +417,11 @@ pub fn calibrate(frame: &Frame, layout: &FloorLayout) -> Result<FloorCalibration
     let (src, dst) = corner_pairs(&used);
     let res = homography::residuals(&h, &src, &dst);
     let rms = (res.iter().map(|r| r * r).sum::<f64>() / res.len() as f64).sqrt();
+    if rms > HIGH_RMS_PX {
+        warnings.push(format!(
+            "the floor fit misses the block corners by {rms:.1} px RMS (a good one is well under 1 px): check the blocks' positions and sizes in the layout (`srs-track calibrate` draws what it matched in detections.png)"
+        ));
+    }
     let floor_from_image = h
         .try_inverse()
         .map(|m| m / m[(2, 2)])
