@@ -44,7 +44,7 @@ pub const BLOCK_DICTIONARY: &str = "DICT_4X4_50";
 /// gets a floor that holds its whole path with [`FLOOR_MARGIN_M`] to spare.
 pub const FLOOR_SIZE_M: [f64; 2] = [3.0, 2.0];
 /// Floor beyond the robot's path on every side (m).
-const FLOOR_MARGIN_M: f64 = 0.6;
+pub const FLOOR_MARGIN_M: f64 = 0.6;
 /// Minimum distance between block centres (m).
 const BLOCK_SPACING_M: f64 = 0.35;
 /// Clearance between a block and the robot's path (m).

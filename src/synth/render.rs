@@ -1,5 +1,5 @@
 //! What the camera sees: a textured floor with its blocks, and the robot as a shaded
-//! tube with coloured bands, through the pinhole camera of [`super::camera`].
+//! tube with coloured bands, through the pinhole camera of [`crate::camera`].
 //!
 //! - **Floor** (rendered once; the camera does not move): every pixel is back-projected
 //!   onto z = 0, 3 × 3 samples per pixel. A carpet of value noise, the blocks (solid

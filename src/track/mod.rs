@@ -134,7 +134,7 @@ impl std::fmt::Debug for Tracker {
     }
 }
 
-/// How much worse (in [`score`] units: squared RMS px, plus 4/13 per band left
+/// How much worse (in [`record_score`] units: squared RMS px, plus 4/13 per band left
 /// unexplained) a start-up frame's record from the backward track may explain that
 /// frame and still replace its first record (the start-up look-back in `trial.rs`):
 /// 0.02 is an RMS of 0.30 px against 0.33 px, no band more left out. Two shapes a
@@ -158,7 +158,7 @@ fn squared_residuals(fit: &BodyFit) -> f64 {
 }
 
 /// How well a fit explains a frame: mean squared residual (px²) plus a penalty of
-/// 4 px² for each band it leaves unexplained.
+/// 4/n px² for each of the n bands it leaves unexplained (4 px² for all of them).
 fn score((fit, observed): &(BodyFit, Vec<Option<BandObservation>>)) -> f64 {
     let used = observed.iter().flatten().count();
     score_of(fit.rms_px, observed.len() - used, observed.len())
@@ -192,8 +192,9 @@ fn score_of(rms_px: f64, missing: usize, bands: usize) -> f64 {
     rms_px * rms_px + 4.0 * missing as f64 / bands.max(1) as f64
 }
 
-/// [`score`] of a frame's record (its bands not detected count as unexplained);
-/// `None` for a frame where the body was not found.
+/// How well a frame's record explains its frame: the mean squared band residual
+/// (px²) plus 4/n px² for each of its n bands it leaves unexplained, here each
+/// band not detected; lower is better. `None` for a frame where the body was not found.
 pub fn record_score(record: &FrameTrack) -> Option<f64> {
     let n = record.bands.len();
     record.fit_rms_px.map(|rms| {
@@ -983,7 +984,7 @@ impl Tracker {
     /// doubtful, on a frame (the first, or after a lost stretch, where a fresh start
     /// could land in the wrong one of several explanations) is often found again
     /// on the next one, and its state is a good start a frame away. The new fit is
-    /// returned where it explains the frame better ([`score`]: bands left
+    /// returned where it explains the frame better ([`record_score`]: bands left
     /// unexplained count against it); the tracker's own state is not changed.
     pub fn revisit(&self, frame: &Frame, earlier: &FrameTrack) -> Option<FrameTrack> {
         let n = self.model.band_s.len();
