@@ -276,22 +276,133 @@ impl RobotPose {
     /// inside a gap the backbone runs straight along the previous section's tip axis.
     pub fn frame_at_arc_length(&self, s: f64) -> IsometryMatrix3<f64> {
         let g = &self.geometry;
+        let r = g.actuator_radius;
+        match Station::at(g, s) {
+            Station::Inside { section, xi } => {
+                self.section_bases[section]
+                    * section_frame(self.joints[section], xi, g.section_length, r)
+            }
+            Station::Gap { section, past_tip } => {
+                let tip = section_frame(self.joints[section], 1.0, g.section_length, r);
+                self.section_bases[section] * tip * Translation3::new(0.0, 0.0, past_tip)
+            }
+        }
+    }
+}
+
+/// Where an arc length falls on the body: within a section (at ξ ∈ [0, 1] of it), or
+/// in the straight gap after one (this far past its tip).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Station {
+    Inside { section: usize, xi: f64 },
+    Gap { section: usize, past_tip: f64 },
+}
+
+impl Station {
+    /// The station of arc length `s` (clamped to the body).
+    fn at(g: &RobotGeometry, s: f64) -> Station {
         let pitch = g.section_length + g.section_gap;
         let s = s.clamp(0.0, g.total_length());
-        let i = ((s / pitch).floor() as usize).min(g.sections - 1);
-        let along = s - i as f64 * pitch;
-        let r = g.actuator_radius;
+        let section = ((s / pitch).floor() as usize).min(g.sections - 1);
+        let along = s - section as f64 * pitch;
         if along <= g.section_length {
-            self.section_bases[i]
-                * section_frame(
-                    self.joints[i],
-                    along / g.section_length,
-                    g.section_length,
-                    r,
-                )
+            Station::Inside {
+                section,
+                xi: along / g.section_length,
+            }
         } else {
-            let tip = section_frame(self.joints[i], 1.0, g.section_length, r);
-            self.section_bases[i] * tip * Translation3::new(0.0, 0.0, along - g.section_length)
+            Station::Gap {
+                section,
+                past_tip: along - g.section_length,
+            }
+        }
+    }
+}
+
+/// A fixed list of arc lengths at which bodies are evaluated again and again (a fit's
+/// residuals, once per parameter differenced): the frames there, computed with each
+/// section's own frames kept from the last call while its joints are the same. A
+/// fit differences one parameter at a time, so most calls change one section or only
+/// the base. The frames are those of [`RobotPose::frame_at_arc_length`], to the bit.
+#[derive(Debug, Clone)]
+pub struct ArcFrames {
+    geometry: RobotGeometry,
+    count: usize,
+    /// Per section: its stations inside it `(index, ξ)` and in the gap after it
+    /// `(index, distance past its tip)`.
+    inside: Vec<Vec<(usize, f64)>>,
+    gaps: Vec<Vec<(usize, f64)>>,
+    /// Per section: the joints its frames were last computed for, its tip frame, and
+    /// the section-relative frames of its stations inside it (in `inside`'s order).
+    kept: Vec<Option<KeptSection>>,
+}
+
+/// A section's joints, its tip frame and its stations' section-relative frames.
+type KeptSection = (
+    SectionJoints,
+    IsometryMatrix3<f64>,
+    Vec<IsometryMatrix3<f64>>,
+);
+
+impl ArcFrames {
+    /// Frames at arc lengths `s` (m) along a body of `geometry`.
+    pub fn new(geometry: RobotGeometry, s: &[f64]) -> Self {
+        let mut inside = vec![Vec::new(); geometry.sections];
+        let mut gaps = vec![Vec::new(); geometry.sections];
+        for (j, &s) in s.iter().enumerate() {
+            match Station::at(&geometry, s) {
+                Station::Inside { section, xi } => inside[section].push((j, xi)),
+                Station::Gap { section, past_tip } => gaps[section].push((j, past_tip)),
+            }
+        }
+        ArcFrames {
+            geometry,
+            count: s.len(),
+            inside,
+            gaps,
+            kept: vec![None; geometry.sections],
+        }
+    }
+
+    /// The frames, in the order of the arc lengths given to [`ArcFrames::new`], of
+    /// the body with `joints` on `base`, written into `out`.
+    ///
+    /// # Panics
+    /// If `joints.len()` differs from the number of sections.
+    pub fn frames(
+        &mut self,
+        joints: &[SectionJoints],
+        base: IsometryMatrix3<f64>,
+        out: &mut Vec<IsometryMatrix3<f64>>,
+    ) {
+        let g = self.geometry;
+        assert_eq!(joints.len(), g.sections, "one SectionJoints per section");
+        let (length, r) = (g.section_length, g.actuator_radius);
+        let gap = Translation3::new(0.0, 0.0, g.section_gap);
+        out.clear();
+        out.resize(self.count, IsometryMatrix3::identity());
+        let mut frame = base;
+        for (k, &q) in joints.iter().enumerate() {
+            let kept = match &mut self.kept[k] {
+                Some(kept) if kept.0 == q => kept,
+                slot => slot.insert((
+                    q,
+                    section_frame(q, 1.0, length, r),
+                    self.inside[k]
+                        .iter()
+                        .map(|&(_, xi)| section_frame(q, xi, length, r))
+                        .collect(),
+                )),
+            };
+            for (&(j, _), local) in self.inside[k].iter().zip(&kept.2) {
+                out[j] = frame * local;
+            }
+            for &(j, past_tip) in &self.gaps[k] {
+                out[j] = frame * kept.1 * Translation3::new(0.0, 0.0, past_tip);
+            }
+            if k + 1 < g.sections {
+                frame = frame * kept.1 * gap;
+            }
         }
     }
 }
@@ -441,6 +552,38 @@ mod tests {
         }
         assert!((g.arc_length(4.0) - 1.11).abs() < 1e-12);
         assert!((g.arc_length(1.0) - 0.24).abs() < 1e-12);
+    }
+
+    #[test]
+    fn arc_frames_are_the_poses_frames_to_the_bit() {
+        let g = RobotGeometry::srs4();
+        let s: Vec<f64> = (0..=60)
+            .map(|k| g.total_length() * k as f64 / 60.0)
+            .chain([-0.1, 0.24, 0.29, 0.2650001, 5.0])
+            .collect();
+        let mut frames = ArcFrames::new(g, &s);
+        let mut out = Vec::new();
+        let base = base_frame([0.1, -0.2, 0.02, 0.1, -0.05, 1.2]);
+        let mut joints = q_a();
+        // The same body twice, then one section changed, then the base moved: each
+        // call agrees with a pose built from nothing.
+        for change in 0..4 {
+            match change {
+                2 => joints[2].l1 += 1e-7,
+                3 => joints[0].l2 -= 0.003,
+                _ => {}
+            }
+            let base = if change == 3 {
+                base_frame([0.3, 0.0, 0.02, 0.0, 0.0, -0.4])
+            } else {
+                base
+            };
+            frames.frames(&joints, base, &mut out);
+            let pose = RobotPose::new(g, &joints, base);
+            for (f, &s) in out.iter().zip(&s) {
+                assert_eq!(*f, pose.frame_at_arc_length(s), "s = {s}, call {change}");
+            }
+        }
     }
 
     #[test]

@@ -23,7 +23,7 @@
 use nalgebra::{DMatrix, DVector, IsometryMatrix3, Matrix3, Point2, Point3, Rotation3, Vector3};
 
 use crate::camera::Camera;
-use crate::model::kinematics::{RobotGeometry, RobotPose, SectionJoints};
+use crate::model::kinematics::{ArcFrames, RobotGeometry, RobotPose, SectionJoints};
 
 /// Standard deviation of a band centre in the image (px).
 pub const PIXEL_SIGMA: f64 = 0.5;
@@ -519,6 +519,9 @@ pub struct BodyModel {
     pub camera: Camera,
     floor_s: Vec<f64>,
     around: Vec<(f64, f64)>,
+    /// The arc lengths the residuals need, for [`BodyModel::residuals`]: each band's
+    /// paint middle, the two ends, each band's centre, then `floor_s`.
+    stations: ArcFrames,
 }
 
 impl BodyModel {
@@ -526,15 +529,23 @@ impl BodyModel {
     /// (metres).
     pub fn new(geometry: RobotGeometry, band_s: Vec<f64>, width: f64, camera: Camera) -> Self {
         let length = geometry.total_length();
-        let paint = band_s
+        let paint: Vec<(f64, f64)> = band_s
             .iter()
             .map(|&s| ((s - width / 2.0).max(0.0), (s + width / 2.0).min(length)))
             .collect();
         let count = (length / FLOOR_SAMPLE_M).ceil() as usize;
-        let floor_s = (0..=count)
+        let floor_s: Vec<f64> = (0..=count)
             .map(|k| length * k as f64 / count as f64)
             .collect();
+        let stations: Vec<f64> = paint
+            .iter()
+            .map(|&(a, b)| (a + b) / 2.0)
+            .chain([0.0, length])
+            .chain(band_s.iter().copied())
+            .chain(floor_s.iter().copied())
+            .collect();
         BodyModel {
+            stations: ArcFrames::new(geometry, &stations),
             geometry,
             band_s,
             paint,
@@ -563,6 +574,23 @@ impl BodyModel {
     /// projected, its covariance carried through the projection's Jacobian.
     pub fn appearance(&self, pose: &RobotPose, i: usize) -> Option<Appearance> {
         let (a, b) = self.paint[i];
+        let length = self.geometry.total_length();
+        let ends = [0.0, length];
+        self.appearance_at(i, &pose.frame_at_arc_length((a + b) / 2.0), |e| {
+            pose.frame_at_arc_length(ends[e])
+        })
+    }
+
+    /// [`BodyModel::appearance`] of band `i` from the body's frame at the middle of
+    /// its paint, `mid`, and at its ends (`end(0)` at the base, `end(1)` at the tip,
+    /// asked for only for an end band).
+    fn appearance_at(
+        &self,
+        i: usize,
+        mid: &IsometryMatrix3<f64>,
+        end: impl Fn(usize) -> IsometryMatrix3<f64>,
+    ) -> Option<Appearance> {
+        let (a, b) = self.paint[i];
         let radius = self.geometry.radius;
         let eye = self.camera.centre();
         // At most three parts (the ring and two caps), on the stack: this runs for
@@ -573,9 +601,8 @@ impl BodyModel {
             store[count] = part;
             count += 1;
         };
-        let frame = pose.frame_at_arc_length((a + b) / 2.0);
-        let c = (frame * Point3::origin()).coords;
-        let t = frame.rotation * Vector3::z();
+        let c = (mid * Point3::origin()).coords;
+        let t = mid.rotation * Vector3::z();
         let view = eye.coords - c;
         let dist2 = view.norm_squared();
         let d = view / dist2.sqrt();
@@ -596,11 +623,11 @@ impl BodyModel {
             ));
         }
         let length = self.geometry.total_length();
-        for (end, outward) in [(0.0, -1.0), (length, 1.0)] {
-            if (a - end).abs() > 1e-9 && (b - end).abs() > 1e-9 {
+        for (e, (at, outward)) in [(0.0, -1.0), (length, 1.0)].into_iter().enumerate() {
+            if (a - at).abs() > 1e-9 && (b - at).abs() > 1e-9 {
                 continue;
             }
-            let f = pose.frame_at_arc_length(end);
+            let f = end(e);
             let centre = (f * Point3::origin()).coords;
             let n = f.rotation * Vector3::z() * outward;
             let view = eye.coords - centre;
@@ -702,15 +729,14 @@ impl BodyModel {
         pose.frame_at_arc_length(self.band_s[i]) * Point3::origin()
     }
 
-    /// The lowest skin point of the cross-section at each floor-constraint sample,
-    /// with the neutral-axis point there: `(lowest, axis)`.
+    /// The lowest skin point of the cross-section at each of `frames` (the
+    /// floor-constraint samples), with the neutral-axis point there: `(lowest, axis)`.
     fn lowest_points<'a>(
-        &'a self,
-        pose: &'a RobotPose,
+        &self,
+        frames: &'a [IsometryMatrix3<f64>],
     ) -> impl Iterator<Item = (Point3<f64>, Point3<f64>)> + 'a {
         let radius = self.geometry.radius;
-        self.floor_s.iter().map(move |&s| {
-            let f = pose.frame_at_arc_length(s);
+        frames.iter().map(move |f| {
             let t = f.rotation * Vector3::z();
             let tz = t.z.clamp(-1.0, 1.0);
             let across = (1.0 - tz * tz).sqrt();
@@ -727,18 +753,31 @@ impl BodyModel {
         })
     }
 
+    /// The fit's residuals of `state`, reached by the parameter `step` (for its
+    /// prior): band centres and shapes, heights, floor and rest. `stations` is a
+    /// copy of the model's own, kept by the caller across calls (see [`ArcFrames`]);
+    /// `frames` is scratch space.
     fn residuals(
         &self,
         state: &BodyState,
         step: &DVector<f64>,
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
+        (stations, frames): (&mut ArcFrames, &mut Vec<IsometryMatrix3<f64>>),
     ) -> DVector<f64> {
-        let pose = state.pose(self.geometry);
+        stations.frames(
+            &state.joints,
+            IsometryMatrix3::from_parts(state.position.into(), state.rotation),
+            frames,
+        );
+        let nb = self.band_s.len();
+        let (mids, rest) = frames.split_at(nb);
+        let (ends, rest) = rest.split_at(2);
+        let (centres, floor) = rest.split_at(nb);
         let mut r = Vec::with_capacity(2 * observed.len() + self.floor_s.len() + 1 + step.len());
         for (i, obs) in observed.iter().enumerate() {
             let Some(obs) = obs else { continue };
-            let app = self.appearance(&pose, i);
+            let app = self.appearance_at(i, &mids[i], |e| ends[e]);
             match app {
                 Some(a) => {
                     r.push((a.centre.x - obs.centre.x) / PIXEL_SIGMA);
@@ -760,7 +799,7 @@ impl BodyModel {
         }
         if let Some(sigma) = settings.height_prior_m {
             for i in (0..self.band_s.len()).filter(|&i| observed[i].is_some()) {
-                let z = self.band_point(&pose, i).z;
+                let z = centres[i].translation.vector.z;
                 r.push((z - self.geometry.radius) / sigma);
             }
         }
@@ -769,7 +808,7 @@ impl BodyModel {
             let mut support = Vec::with_capacity(self.floor_s.len());
             let (mut com, mut mass) = (nalgebra::Vector2::zeros(), 0.0);
             let mut lowest = f64::INFINITY;
-            for (k, (p, axis)) in self.lowest_points(&pose).enumerate() {
+            for (k, (p, axis)) in self.lowest_points(floor).enumerate() {
                 r.push(p.z.min(0.0) / FLOOR_SIGMA_M);
                 lowest = lowest.min(p.z);
                 // Uniform mass per length: the samples are evenly spaced, the two
@@ -850,7 +889,11 @@ impl BodyModel {
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
     ) -> BodyFit {
-        let eval = |x: &DVector<f64>| self.residuals(&start.stepped(x), x, observed, settings);
+        let scratch = std::cell::RefCell::new((self.stations.clone(), Vec::new()));
+        let eval = |x: &DVector<f64>| {
+            let (stations, frames) = &mut *scratch.borrow_mut();
+            self.residuals(&start.stepped(x), x, observed, settings, (stations, frames))
+        };
         let known = self.blur_columns(start, observed, settings);
         let (x, iterations) = minimise(
             start.params(),
@@ -894,8 +937,15 @@ impl BodyModel {
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
     ) -> f64 {
-        self.residuals(state, &DVector::zeros(state.params()), observed, settings)
-            .norm_squared()
+        let mut stations = self.stations.clone();
+        self.residuals(
+            state,
+            &DVector::zeros(state.params()),
+            observed,
+            settings,
+            (&mut stations, &mut Vec::new()),
+        )
+        .norm_squared()
     }
 
     /// The state whose bands' neutral-axis points are nearest `targets` (m), from
@@ -1359,8 +1409,11 @@ pub(crate) mod tests {
             .collect();
         for settings in [FitSettings::default(), FitSettings::from_scratch(), HELD] {
             let m = truth.params();
-            let eval =
-                |x: &DVector<f64>| model.residuals(&truth.stepped(x), x, &observed, &settings);
+            let eval = |x: &DVector<f64>| {
+                let mut stations = model.stations.clone();
+                let scratch = (&mut stations, &mut Vec::new());
+                model.residuals(&truth.stepped(x), x, &observed, &settings, scratch)
+            };
             let r0 = eval(&DVector::zeros(m));
             for (k, column) in model.blur_columns(&truth, &observed, &settings) {
                 let h = 1e-3;
