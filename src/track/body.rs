@@ -429,16 +429,19 @@ fn minimise(
 ) -> (DVector<f64>, usize) {
     let numeric = |x: &DVector<f64>, r: &DVector<f64>| {
         let mut jac = DMatrix::zeros(r.len(), m);
+        let mut xk = x.clone();
         for k in 0..m {
             if let Some((_, column)) = known.iter().find(|(j, _)| *j == k) {
                 jac.set_column(k, column);
                 continue;
             }
             let h = if k + 6 < m { 1e-7 } else { 1e-6 };
-            let mut xk = x.clone();
-            xk[k] += h;
+            xk[k] = x[k] + h;
             let rk = eval(&xk);
-            jac.set_column(k, &((rk - r) / h));
+            xk[k] = x[k];
+            for (d, (a, b)) in jac.column_mut(k).iter_mut().zip(rk.iter().zip(r.iter())) {
+                *d = (a - b) / h;
+            }
         }
         jac
     };
@@ -468,7 +471,7 @@ fn minimise(
             let r_new = eval(&x_new);
             let c_new = r_new.norm_squared();
             if c_new.is_finite() && c_new < cost {
-                step = Some((cost - c_new, delta, r_new, r.clone()));
+                step = Some((cost - c_new, delta, r_new, std::mem::take(&mut r)));
                 x = x_new;
                 cost = c_new;
                 lambda = (lambda / 3.0).max(1e-9);
@@ -516,7 +519,9 @@ pub struct BodyModel {
     /// Each band's painted part `(from, to)` in arc length (m).
     paint: Vec<(f64, f64)>,
     /// The calibrated camera, in metres.
-    pub camera: Camera,
+    camera: Camera,
+    /// The camera's centre.
+    eye: Point3<f64>,
     floor_s: Vec<f64>,
     around: Vec<(f64, f64)>,
     /// The arc lengths the residuals need, for [`BodyModel::residuals`]: each band's
@@ -546,6 +551,7 @@ impl BodyModel {
             .collect();
         BodyModel {
             stations: ArcFrames::new(geometry, &stations),
+            eye: camera.centre(),
             geometry,
             band_s,
             paint,
@@ -558,6 +564,11 @@ impl BodyModel {
                 })
                 .collect(),
         }
+    }
+
+    /// The calibrated camera, in metres.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
     }
 
     /// Where band `i`'s centre appears in the image for `pose`.
@@ -592,7 +603,7 @@ impl BodyModel {
     ) -> Option<Appearance> {
         let (a, b) = self.paint[i];
         let radius = self.geometry.radius;
-        let eye = self.camera.centre();
+        let eye = self.eye;
         // At most three parts (the ring and two caps), on the stack: this runs for
         // every band in every residual evaluation.
         let mut store = [(0.0, Vector3::zeros(), Matrix3::zeros()); 3];
@@ -655,10 +666,10 @@ impl BodyModel {
             let dm = p.1 - mean;
             acc + (p.2 + dm * dm.transpose()) * p.0
         }) / total;
-        let centre = self.camera.project(&Point3::from(mean))?;
+        let p = self.camera.to_camera(&Point3::from(mean));
+        let centre = self.camera.project_camera(&p)?;
         // The pinhole's Jacobian at the mean (lens distortion left out: it changes a
         // band's few-pixel spread by well under a percent).
-        let p = self.camera.to_camera(&Point3::from(mean));
         let (fx, fy) = (self.camera.k[(0, 0)], self.camera.k[(1, 1)]);
         let jp = nalgebra::Matrix2x3::new(
             fx / p.z,

@@ -358,7 +358,7 @@ impl Tracker {
 
     /// Pixels per metre at a floor point seen at `pixel`.
     fn scale_at(&self, pixel: &Point2<f64>) -> f64 {
-        let cam = &self.model.camera;
+        let cam = &self.model.camera();
         match cam.pixel_to_plane(pixel, self.model.geometry.radius) {
             Some(p) => self.focal_px / (p - cam.centre()).norm().max(1e-6),
             None => self.focal_px / cam.height_above_floor().max(1e-6),
@@ -373,7 +373,7 @@ impl Tracker {
         let area = self.band_area_m2 * scale * scale;
         let cands = colour::find_candidates(frame, &self.table, (0.08 * area).max(4.0), 6.0 * area);
         let r = self.model.geometry.radius;
-        let cam = &self.model.camera;
+        let cam = &self.model.camera();
         let floor: Vec<Option<Point3<f64>>> = cands
             .iter()
             .map(|c| cam.pixel_to_plane(&c.centre, r))
@@ -732,7 +732,7 @@ impl Tracker {
         );
         let radius = (0.5 * self.band_area_m2.sqrt() * scale).max(4.0);
         let r = self.model.geometry.radius;
-        let cam = &self.model.camera;
+        let cam = &self.model.camera();
         let on_floor = |p: &Point2<f64>| cam.pixel_to_plane(p, r);
         let taken = |c: &Point2<f64>, obs: &[Option<BandObservation>]| {
             obs.iter()
@@ -932,7 +932,7 @@ impl Tracker {
         let heights = samples.lowest_heights(&Vector3::z());
         let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
         let contacts = predict::contacts_within(&heights, CONTACT_TOLERANCE_M);
-        let cam = &self.model.camera;
+        let cam = &self.model.camera();
         let seen = |i: &usize| observed[*i].is_some() && fitted_px[*i].is_some();
         let between = (0..n).find(seen).zip((0..n).rev().find(seen));
         let placed = |i: usize| kept[i] && between.is_some_and(|(a, b)| a <= i && i <= b);
@@ -1264,7 +1264,7 @@ mod tests {
     /// A tracker around `model`, with nothing tracked yet.
     fn tracker_for(model: BodyModel) -> Tracker {
         let n = model.band_s.len();
-        let focal_px = model.camera.k[(0, 0)];
+        let focal_px = model.camera().k[(0, 0)];
         Tracker {
             band_area_m2: 2.0 * model.geometry.radius * 0.02,
             model,
@@ -1487,10 +1487,10 @@ mod tests {
                 vignetting: 0.0,
                 seed: 1,
             };
-            let renderer = Renderer::new(model.camera.clone(), &[], look, sensor);
+            let renderer = Renderer::new(model.camera().clone(), &[], look, sensor);
             let frame = Frame {
-                width: model.camera.width,
-                height: model.camera.height,
+                width: model.camera().width,
+                height: model.camera().height,
                 bgr: renderer.render(std::slice::from_ref(&pose), 0),
             };
             let table = ColourTable::new(&[Rgb([242, 194, 0]), Rgb([216, 30, 30])]);
