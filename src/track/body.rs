@@ -490,7 +490,11 @@ fn minimise(
                     // Broyden: J += (Δr − J·Δx)·Δxᵀ / |Δx|².
                     if dd > 0.0 {
                         let miss = &r - &previous - &jac * &delta;
-                        jac += miss * delta.transpose() / dd;
+                        for (k, dk) in delta.iter().enumerate() {
+                            for (j, mi) in jac.column_mut(k).iter_mut().zip(miss.iter()) {
+                                *j += mi * dk / dd;
+                            }
+                        }
                     }
                     fresh = false;
                 } else {
