@@ -319,11 +319,16 @@ impl Station {
     }
 }
 
+/// A point of the neutral axis and the axis's unit tangent there (the frame's local
+/// z axis).
+pub type AxisPoint = (Point3<f64>, Vector3<f64>);
+
 /// A fixed list of arc lengths at which bodies are evaluated again and again (a fit's
-/// residuals, once per parameter differenced): the frames there, computed with each
-/// section's own frames kept from the last call while its joints are the same. A
-/// fit differences one parameter at a time, so most calls change one section or only
-/// the base. The frames are those of [`RobotPose::frame_at_arc_length`], to the bit.
+/// residuals, once per parameter differenced): the axis points and tangents there,
+/// computed with each section's own frames kept from the last call while its joints
+/// are the same. A fit differences one parameter at a time, so most calls change one
+/// section or only the base. They are those of [`RobotPose::frame_at_arc_length`],
+/// to the bit.
 #[derive(Debug, Clone)]
 pub struct ArcFrames {
     geometry: RobotGeometry,
@@ -333,19 +338,19 @@ pub struct ArcFrames {
     inside: Vec<Vec<(usize, f64)>>,
     gaps: Vec<Vec<(usize, f64)>>,
     /// Per section: the joints its frames were last computed for, its tip frame, and
-    /// the section-relative frames of its stations inside it (in `inside`'s order).
+    /// the section-relative axis points of its stations inside it (in `inside`'s order).
     kept: Vec<Option<KeptSection>>,
 }
 
-/// A section's joints, its tip frame and its stations' section-relative frames.
+/// A section's joints, its tip frame and its stations' section-relative axis points.
 type KeptSection = (
     SectionJoints,
     IsometryMatrix3<f64>,
-    Vec<IsometryMatrix3<f64>>,
+    Vec<(Vector3<f64>, Vector3<f64>)>,
 );
 
 impl ArcFrames {
-    /// Frames at arc lengths `s` (m) along a body of `geometry`.
+    /// Stations at arc lengths `s` (m) along a body of `geometry`.
     pub fn new(geometry: RobotGeometry, s: &[f64]) -> Self {
         let mut inside = vec![Vec::new(); geometry.sections];
         let mut gaps = vec![Vec::new(); geometry.sections];
@@ -364,8 +369,8 @@ impl ArcFrames {
         }
     }
 
-    /// The frames, in the order of the arc lengths given to [`ArcFrames::new`], of
-    /// the body with `joints` on `base`, written into `out`.
+    /// The axis points and tangents, in the order of the arc lengths given to
+    /// [`ArcFrames::new`], of the body with `joints` on `base`, written into `out`.
     ///
     /// # Panics
     /// If `joints.len()` differs from the number of sections.
@@ -373,14 +378,14 @@ impl ArcFrames {
         &mut self,
         joints: &[SectionJoints],
         base: IsometryMatrix3<f64>,
-        out: &mut Vec<IsometryMatrix3<f64>>,
+        out: &mut Vec<AxisPoint>,
     ) {
         let g = self.geometry;
         assert_eq!(joints.len(), g.sections, "one SectionJoints per section");
         let (length, r) = (g.section_length, g.actuator_radius);
         let gap = Translation3::new(0.0, 0.0, g.section_gap);
-        out.clear();
-        out.resize(self.count, IsometryMatrix3::identity());
+        // Every entry is written below: only a new or resized `out` needs filling.
+        out.resize(self.count, (Point3::origin(), Vector3::zeros()));
         let mut frame = base;
         for (k, &q) in joints.iter().enumerate() {
             let kept = match &mut self.kept[k] {
@@ -390,15 +395,30 @@ impl ArcFrames {
                     section_frame(q, 1.0, length, r),
                     self.inside[k]
                         .iter()
-                        .map(|&(_, xi)| section_frame(q, xi, length, r))
+                        .map(|&(_, xi)| {
+                            let f = section_frame(q, xi, length, r);
+                            (f.translation.vector, f.rotation.matrix().column(2).into())
+                        })
                         .collect(),
                 )),
             };
-            for (&(j, _), local) in self.inside[k].iter().zip(&kept.2) {
-                out[j] = frame * local;
+            let rotation = frame.rotation.matrix();
+            for (&(j, _), (at, along)) in self.inside[k].iter().zip(&kept.2) {
+                out[j] = (
+                    Point3::from(rotation * at + frame.translation.vector),
+                    rotation * along,
+                );
             }
-            for &(j, past_tip) in &self.gaps[k] {
-                out[j] = frame * kept.1 * Translation3::new(0.0, 0.0, past_tip);
+            if !self.gaps[k].is_empty() {
+                let tip = frame * kept.1;
+                let (rotation, axis) = (tip.rotation.matrix(), tip.rotation.matrix().column(2));
+                for &(j, past_tip) in &self.gaps[k] {
+                    let at = Vector3::new(0.0, 0.0, past_tip);
+                    out[j] = (
+                        Point3::from(rotation * at + tip.translation.vector),
+                        axis.into(),
+                    );
+                }
             }
             if k + 1 < g.sections {
                 frame = frame * kept.1 * gap;
@@ -555,7 +575,7 @@ mod tests {
     }
 
     #[test]
-    fn arc_frames_are_the_poses_frames_to_the_bit() {
+    fn arc_frames_are_the_poses_points_and_tangents_to_the_bit() {
         let g = RobotGeometry::srs4();
         let s: Vec<f64> = (0..=60)
             .map(|k| g.total_length() * k as f64 / 60.0)
@@ -580,8 +600,10 @@ mod tests {
             };
             frames.frames(&joints, base, &mut out);
             let pose = RobotPose::new(g, &joints, base);
-            for (f, &s) in out.iter().zip(&s) {
-                assert_eq!(*f, pose.frame_at_arc_length(s), "s = {s}, call {change}");
+            for (&(at, along), &s) in out.iter().zip(&s) {
+                let f = pose.frame_at_arc_length(s);
+                let expected = (f * Point3::origin(), f.rotation * Vector3::z());
+                assert_eq!((at, along), expected, "s = {s}, call {change}");
             }
         }
     }

@@ -23,7 +23,7 @@
 use nalgebra::{DMatrix, DVector, IsometryMatrix3, Matrix3, Point2, Point3, Rotation3, Vector3};
 
 use crate::camera::Camera;
-use crate::model::kinematics::{ArcFrames, RobotGeometry, RobotPose, SectionJoints};
+use crate::model::kinematics::{ArcFrames, AxisPoint, RobotGeometry, RobotPose, SectionJoints};
 
 /// Standard deviation of a band centre in the image (px).
 pub const PIXEL_SIGMA: f64 = 0.5;
@@ -439,7 +439,12 @@ fn minimise(
             xk[k] = x[k] + h;
             let rk = eval(&xk);
             xk[k] = x[k];
-            for (d, (a, b)) in jac.column_mut(k).iter_mut().zip(rk.iter().zip(r.iter())) {
+            let rows = r.len();
+            let column = &mut jac.as_mut_slice()[k * rows..(k + 1) * rows];
+            for (d, (a, b)) in column
+                .iter_mut()
+                .zip(rk.as_slice().iter().zip(r.as_slice()))
+            {
                 *d = (a - b) / h;
             }
         }
@@ -490,8 +495,10 @@ fn minimise(
                     // Broyden: J += (Δr − J·Δx)·Δxᵀ / |Δx|².
                     if dd > 0.0 {
                         let miss = &r - &previous - &jac * &delta;
-                        for (k, dk) in delta.iter().enumerate() {
-                            for (j, mi) in jac.column_mut(k).iter_mut().zip(miss.iter()) {
+                        let rows = miss.len();
+                        let columns = jac.as_mut_slice().chunks_exact_mut(rows);
+                        for (column, dk) in columns.zip(delta.as_slice()) {
+                            for (j, mi) in column.iter_mut().zip(miss.as_slice()) {
                                 *j += mi * dk / dd;
                             }
                         }
@@ -528,9 +535,17 @@ pub struct BodyModel {
     eye: Point3<f64>,
     floor_s: Vec<f64>,
     around: Vec<(f64, f64)>,
-    /// The arc lengths the residuals need, for [`BodyModel::residuals`]: each band's
-    /// paint middle, the two ends, each band's centre, then `floor_s`.
-    stations: ArcFrames,
+    /// The arc lengths [`BodyModel::residuals`] needs, in three groups, each computed
+    /// only where used: each band's paint middle and the two ends; `floor_s`; each
+    /// band's centre.
+    stations: [ArcFrames; 3],
+}
+
+/// What one fit keeps across its evaluations of [`BodyModel::residuals`]: a copy of
+/// the model's stations (see [`ArcFrames`]) and room for their frames.
+struct Scratch {
+    stations: [ArcFrames; 3],
+    frames: [Vec<AxisPoint>; 3],
 }
 
 impl BodyModel {
@@ -546,15 +561,13 @@ impl BodyModel {
         let floor_s: Vec<f64> = (0..=count)
             .map(|k| length * k as f64 / count as f64)
             .collect();
-        let stations: Vec<f64> = paint
+        let bands: Vec<f64> = paint
             .iter()
             .map(|&(a, b)| (a + b) / 2.0)
             .chain([0.0, length])
-            .chain(band_s.iter().copied())
-            .chain(floor_s.iter().copied())
             .collect();
         BodyModel {
-            stations: ArcFrames::new(geometry, &stations),
+            stations: [&bands, &floor_s, &band_s].map(|s| ArcFrames::new(geometry, s)),
             eye: camera.centre(),
             geometry,
             band_s,
@@ -591,19 +604,21 @@ impl BodyModel {
         let (a, b) = self.paint[i];
         let length = self.geometry.total_length();
         let ends = [0.0, length];
-        self.appearance_at(i, &pose.frame_at_arc_length((a + b) / 2.0), |e| {
-            pose.frame_at_arc_length(ends[e])
-        })
+        let axis = |s: f64| {
+            let f = pose.frame_at_arc_length(s);
+            (f * Point3::origin(), f.rotation * Vector3::z())
+        };
+        self.appearance_at(i, &axis((a + b) / 2.0), |e| axis(ends[e]))
     }
 
-    /// [`BodyModel::appearance`] of band `i` from the body's frame at the middle of
-    /// its paint, `mid`, and at its ends (`end(0)` at the base, `end(1)` at the tip,
-    /// asked for only for an end band).
+    /// [`BodyModel::appearance`] of band `i` from the body's axis point and tangent
+    /// at the middle of its paint, `mid`, and at its ends (`end(0)` at the base,
+    /// `end(1)` at the tip, asked for only for an end band).
     fn appearance_at(
         &self,
         i: usize,
-        mid: &IsometryMatrix3<f64>,
-        end: impl Fn(usize) -> IsometryMatrix3<f64>,
+        &(mid, t): &AxisPoint,
+        end: impl Fn(usize) -> AxisPoint,
     ) -> Option<Appearance> {
         let (a, b) = self.paint[i];
         let radius = self.geometry.radius;
@@ -616,8 +631,7 @@ impl BodyModel {
             store[count] = part;
             count += 1;
         };
-        let c = (mid * Point3::origin()).coords;
-        let t = mid.rotation * Vector3::z();
+        let c = mid.coords;
         let view = eye.coords - c;
         let dist2 = view.norm_squared();
         let d = view / dist2.sqrt();
@@ -642,9 +656,9 @@ impl BodyModel {
             if (a - at).abs() > 1e-9 && (b - at).abs() > 1e-9 {
                 continue;
             }
-            let f = end(e);
-            let centre = (f * Point3::origin()).coords;
-            let n = f.rotation * Vector3::z() * outward;
+            let (at, tangent) = end(e);
+            let centre = at.coords;
+            let n = tangent * outward;
             let view = eye.coords - centre;
             let dist2 = view.norm_squared();
             let facing = n.dot(&view) / dist2.sqrt();
@@ -744,18 +758,16 @@ impl BodyModel {
         pose.frame_at_arc_length(self.band_s[i]) * Point3::origin()
     }
 
-    /// The lowest skin point of the cross-section at each of `frames` (the
-    /// floor-constraint samples), with the neutral-axis point there: `(lowest, axis)`.
+    /// The lowest skin point of the cross-section at each of `frames` (axis points
+    /// and tangents of the floor-constraint samples), with the neutral-axis point there: `(lowest, axis)`.
     fn lowest_points<'a>(
         &self,
-        frames: &'a [IsometryMatrix3<f64>],
+        frames: &'a [AxisPoint],
     ) -> impl Iterator<Item = (Point3<f64>, Point3<f64>)> + 'a {
         let radius = self.geometry.radius;
-        frames.iter().map(move |f| {
-            let t = f.rotation * Vector3::z();
+        frames.iter().map(move |&(axis, t)| {
             let tz = t.z.clamp(-1.0, 1.0);
             let across = (1.0 - tz * tz).sqrt();
-            let axis = Point3::from(f.translation.vector);
             // Down across the tube: −(e_z − t_z·t)/|…|, whose horizontal part is
             // t_z·t_xy/|…| (a vertical tangent has no lowest direction: straight down).
             let side = if across > 1e-9 {
@@ -768,27 +780,31 @@ impl BodyModel {
         })
     }
 
+    /// Fresh room for one fit's [`BodyModel::residuals`].
+    fn scratch(&self) -> Scratch {
+        Scratch {
+            stations: self.stations.clone(),
+            frames: Default::default(),
+        }
+    }
+
     /// The fit's residuals of `state`, reached by the parameter `step` (for its
-    /// prior): band centres and shapes, heights, floor and rest. `stations` is a
-    /// copy of the model's own, kept by the caller across calls (see [`ArcFrames`]);
-    /// `frames` is scratch space.
+    /// prior): band centres and shapes, heights, floor and rest. `scratch` is kept by
+    /// the caller across one fit's calls.
     fn residuals(
         &self,
         state: &BodyState,
         step: &DVector<f64>,
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
-        (stations, frames): (&mut ArcFrames, &mut Vec<IsometryMatrix3<f64>>),
+        scratch: &mut Scratch,
     ) -> DVector<f64> {
-        stations.frames(
-            &state.joints,
-            IsometryMatrix3::from_parts(state.position.into(), state.rotation),
-            frames,
-        );
+        let base = IsometryMatrix3::from_parts(state.position.into(), state.rotation);
+        let [bands_at, floor_at, centres_at] = &mut scratch.stations;
+        let [bands, floor, centres] = &mut scratch.frames;
+        bands_at.frames(&state.joints, base, bands);
         let nb = self.band_s.len();
-        let (mids, rest) = frames.split_at(nb);
-        let (ends, rest) = rest.split_at(2);
-        let (centres, floor) = rest.split_at(nb);
+        let (mids, ends) = bands.split_at(nb);
         let mut r = Vec::with_capacity(2 * observed.len() + self.floor_s.len() + 1 + step.len());
         for (i, obs) in observed.iter().enumerate() {
             let Some(obs) = obs else { continue };
@@ -813,12 +829,14 @@ impl BodyModel {
             }
         }
         if let Some(sigma) = settings.height_prior_m {
+            centres_at.frames(&state.joints, base, centres);
             for i in (0..self.band_s.len()).filter(|&i| observed[i].is_some()) {
-                let z = centres[i].translation.vector.z;
+                let z = centres[i].0.z;
                 r.push((z - self.geometry.radius) / sigma);
             }
         }
         if settings.floor {
+            floor_at.frames(&state.joints, base, floor);
             let last = self.floor_s.len().saturating_sub(1);
             let mut support = Vec::with_capacity(self.floor_s.len());
             let (mut com, mut mass) = (nalgebra::Vector2::zeros(), 0.0);
@@ -904,10 +922,10 @@ impl BodyModel {
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
     ) -> BodyFit {
-        let scratch = std::cell::RefCell::new((self.stations.clone(), Vec::new()));
+        let scratch = std::cell::RefCell::new(self.scratch());
         let eval = |x: &DVector<f64>| {
-            let (stations, frames) = &mut *scratch.borrow_mut();
-            self.residuals(&start.stepped(x), x, observed, settings, (stations, frames))
+            let scratch = &mut *scratch.borrow_mut();
+            self.residuals(&start.stepped(x), x, observed, settings, scratch)
         };
         let known = self.blur_columns(start, observed, settings);
         let (x, iterations) = minimise(
@@ -952,13 +970,12 @@ impl BodyModel {
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
     ) -> f64 {
-        let mut stations = self.stations.clone();
         self.residuals(
             state,
             &DVector::zeros(state.params()),
             observed,
             settings,
-            (&mut stations, &mut Vec::new()),
+            &mut self.scratch(),
         )
         .norm_squared()
     }
@@ -1425,9 +1442,13 @@ pub(crate) mod tests {
         for settings in [FitSettings::default(), FitSettings::from_scratch(), HELD] {
             let m = truth.params();
             let eval = |x: &DVector<f64>| {
-                let mut stations = model.stations.clone();
-                let scratch = (&mut stations, &mut Vec::new());
-                model.residuals(&truth.stepped(x), x, &observed, &settings, scratch)
+                model.residuals(
+                    &truth.stepped(x),
+                    x,
+                    &observed,
+                    &settings,
+                    &mut model.scratch(),
+                )
             };
             let r0 = eval(&DVector::zeros(m));
             for (k, column) in model.blur_columns(&truth, &observed, &settings) {
