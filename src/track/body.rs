@@ -427,8 +427,9 @@ fn minimise(
     broyden: bool,
     known: &[(usize, DVector<f64>)],
 ) -> (DVector<f64>, usize) {
-    let numeric = |x: &DVector<f64>, r: &DVector<f64>| {
-        let mut jac = DMatrix::zeros(r.len(), m);
+    // Writes every column of `jac` (allocated once per fit: a fit's residuals keep
+    // their number).
+    let numeric = |x: &DVector<f64>, r: &DVector<f64>, jac: &mut DMatrix<f64>| {
         let mut xk = x.clone();
         for k in 0..m {
             if let Some((_, column)) = known.iter().find(|(j, _)| *j == k) {
@@ -448,14 +449,14 @@ fn minimise(
                 *d = (a - b) / h;
             }
         }
-        jac
     };
     let mut x = DVector::zeros(m);
     let mut r = eval(&x);
     let mut cost = r.norm_squared();
     let mut lambda = 1e-3;
     let mut iterations = 0;
-    let mut jac = numeric(&x, &r);
+    let mut jac = DMatrix::zeros(r.len(), m);
+    numeric(&x, &r, &mut jac);
     let mut fresh = true;
     while iterations < max_iterations {
         iterations += 1;
@@ -505,12 +506,12 @@ fn minimise(
                     }
                     fresh = false;
                 } else {
-                    jac = numeric(&x, &r);
+                    numeric(&x, &r, &mut jac);
                 }
             }
             None if !fresh => {
                 // The updated Jacobian led nowhere: start again from the real one.
-                jac = numeric(&x, &r);
+                numeric(&x, &r, &mut jac);
                 fresh = true;
                 lambda = (lambda * 1e-3).max(1e-6);
             }
