@@ -427,9 +427,8 @@ fn minimise(
     broyden: bool,
     known: &[(usize, DVector<f64>)],
 ) -> (DVector<f64>, usize) {
-    // Writes every column of `jac` (allocated once per fit: a fit's residuals keep
-    // their number).
-    let numeric = |x: &DVector<f64>, r: &DVector<f64>, jac: &mut DMatrix<f64>| {
+    let numeric = |x: &DVector<f64>, r: &DVector<f64>| {
+        let mut jac = DMatrix::zeros(r.len(), m);
         let mut xk = x.clone();
         for k in 0..m {
             if let Some((_, column)) = known.iter().find(|(j, _)| *j == k) {
@@ -449,14 +448,14 @@ fn minimise(
                 *d = (a - b) / h;
             }
         }
+        jac
     };
     let mut x = DVector::zeros(m);
     let mut r = eval(&x);
     let mut cost = r.norm_squared();
     let mut lambda = 1e-3;
     let mut iterations = 0;
-    let mut jac = DMatrix::zeros(r.len(), m);
-    numeric(&x, &r, &mut jac);
+    let mut jac = numeric(&x, &r);
     let mut fresh = true;
     while iterations < max_iterations {
         iterations += 1;
@@ -506,12 +505,12 @@ fn minimise(
                     }
                     fresh = false;
                 } else {
-                    numeric(&x, &r, &mut jac);
+                    jac = numeric(&x, &r);
                 }
             }
             None if !fresh => {
                 // The updated Jacobian led nowhere: start again from the real one.
-                numeric(&x, &r, &mut jac);
+                jac = numeric(&x, &r);
                 fresh = true;
                 lambda = (lambda * 1e-3).max(1e-6);
             }
