@@ -459,8 +459,9 @@ fn minimise(
     let mut fresh = true;
     while iterations < max_iterations {
         iterations += 1;
-        let a = jac.transpose() * &jac;
-        let g = jac.transpose() * &r;
+        let jt = jac.transpose();
+        let a = &jt * &jac;
+        let g = &jt * &r;
         let mut step = None;
         for _ in 0..6 {
             let mut damped = a.clone();
