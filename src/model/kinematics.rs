@@ -330,7 +330,7 @@ pub type AxisPoint = (Point3<f64>, Vector3<f64>);
 /// section or only the base. They are those of [`RobotPose::frame_at_arc_length`],
 /// to the bit.
 #[derive(Debug, Clone)]
-pub struct ArcFrames {
+pub struct AxisStations {
     geometry: RobotGeometry,
     count: usize,
     /// Per section: its stations inside it `(index, ξ)` and in the gap after it
@@ -349,7 +349,7 @@ type KeptSection = (
     Vec<(Vector3<f64>, Vector3<f64>)>,
 );
 
-impl ArcFrames {
+impl AxisStations {
     /// Stations at arc lengths `s` (m) along a body of `geometry`.
     pub fn new(geometry: RobotGeometry, s: &[f64]) -> Self {
         let mut inside = vec![Vec::new(); geometry.sections];
@@ -360,7 +360,7 @@ impl ArcFrames {
                 Station::Gap { section, past_tip } => gaps[section].push((j, past_tip)),
             }
         }
-        ArcFrames {
+        AxisStations {
             geometry,
             count: s.len(),
             inside,
@@ -370,11 +370,11 @@ impl ArcFrames {
     }
 
     /// The axis points and tangents, in the order of the arc lengths given to
-    /// [`ArcFrames::new`], of the body with `joints` on `base`, written into `out`.
+    /// [`AxisStations::new`], of the body with `joints` on `base`, written into `out`.
     ///
     /// # Panics
     /// If `joints.len()` differs from the number of sections.
-    pub fn frames(
+    pub fn points(
         &mut self,
         joints: &[SectionJoints],
         base: IsometryMatrix3<f64>,
@@ -575,13 +575,13 @@ mod tests {
     }
 
     #[test]
-    fn arc_frames_are_the_poses_points_and_tangents_to_the_bit() {
+    fn axis_stations_are_the_poses_points_and_tangents_to_the_bit() {
         let g = RobotGeometry::srs4();
         let s: Vec<f64> = (0..=60)
             .map(|k| g.total_length() * k as f64 / 60.0)
             .chain([-0.1, 0.24, 0.29, 0.2650001, 5.0])
             .collect();
-        let mut frames = ArcFrames::new(g, &s);
+        let mut stations = AxisStations::new(g, &s);
         let mut out = Vec::new();
         let base = base_frame([0.1, -0.2, 0.02, 0.1, -0.05, 1.2]);
         let mut joints = q_a();
@@ -598,7 +598,7 @@ mod tests {
             } else {
                 base
             };
-            frames.frames(&joints, base, &mut out);
+            stations.points(&joints, base, &mut out);
             let pose = RobotPose::new(g, &joints, base);
             for (&(at, along), &s) in out.iter().zip(&s) {
                 let f = pose.frame_at_arc_length(s);

@@ -23,7 +23,7 @@
 use nalgebra::{DMatrix, DVector, IsometryMatrix3, Matrix3, Point2, Point3, Rotation3, Vector3};
 
 use crate::camera::Camera;
-use crate::model::kinematics::{ArcFrames, AxisPoint, RobotGeometry, RobotPose, SectionJoints};
+use crate::model::kinematics::{AxisPoint, AxisStations, RobotGeometry, RobotPose, SectionJoints};
 
 /// Standard deviation of a band centre in the image (px).
 pub const PIXEL_SIGMA: f64 = 0.5;
@@ -539,14 +539,14 @@ pub struct BodyModel {
     /// The arc lengths [`BodyModel::residuals`] needs, in three groups, each computed
     /// only where used: each band's paint middle and the two ends; `floor_s`; each
     /// band's centre.
-    stations: [ArcFrames; 3],
+    stations: [AxisStations; 3],
 }
 
 /// What one fit keeps across its evaluations of [`BodyModel::residuals`]: a copy of
-/// the model's stations (see [`ArcFrames`]) and room for their frames.
+/// the model's stations (see [`AxisStations`]) and room for their axis points.
 struct Scratch {
-    stations: [ArcFrames; 3],
-    frames: [Vec<AxisPoint>; 3],
+    stations: [AxisStations; 3],
+    points: [Vec<AxisPoint>; 3],
 }
 
 impl BodyModel {
@@ -568,7 +568,7 @@ impl BodyModel {
             .chain([0.0, length])
             .collect();
         BodyModel {
-            stations: [&bands, &floor_s, &band_s].map(|s| ArcFrames::new(geometry, s)),
+            stations: [&bands, &floor_s, &band_s].map(|s| AxisStations::new(geometry, s)),
             eye: camera.centre(),
             geometry,
             band_s,
@@ -759,14 +759,15 @@ impl BodyModel {
         pose.frame_at_arc_length(self.band_s[i]) * Point3::origin()
     }
 
-    /// The lowest skin point of the cross-section at each of `frames` (axis points
-    /// and tangents of the floor-constraint samples), with the neutral-axis point there: `(lowest, axis)`.
+    /// The lowest skin point of the cross-section at each of `samples` (the axis
+    /// points and tangents of the floor-constraint samples), with the neutral-axis
+    /// point there: `(lowest, axis)`.
     fn lowest_points<'a>(
         &self,
-        frames: &'a [AxisPoint],
+        samples: &'a [AxisPoint],
     ) -> impl Iterator<Item = (Point3<f64>, Point3<f64>)> + 'a {
         let radius = self.geometry.radius;
-        frames.iter().map(move |&(axis, t)| {
+        samples.iter().map(move |&(axis, t)| {
             let tz = t.z.clamp(-1.0, 1.0);
             let across = (1.0 - tz * tz).sqrt();
             // Down across the tube: −(e_z − t_z·t)/|…|, whose horizontal part is
@@ -785,7 +786,7 @@ impl BodyModel {
     fn scratch(&self) -> Scratch {
         Scratch {
             stations: self.stations.clone(),
-            frames: Default::default(),
+            points: Default::default(),
         }
     }
 
@@ -802,8 +803,8 @@ impl BodyModel {
     ) -> DVector<f64> {
         let base = IsometryMatrix3::from_parts(state.position.into(), state.rotation);
         let [bands_at, floor_at, centres_at] = &mut scratch.stations;
-        let [bands, floor, centres] = &mut scratch.frames;
-        bands_at.frames(&state.joints, base, bands);
+        let [bands, floor, centres] = &mut scratch.points;
+        bands_at.points(&state.joints, base, bands);
         let nb = self.band_s.len();
         let (mids, ends) = bands.split_at(nb);
         let mut r = Vec::with_capacity(2 * observed.len() + self.floor_s.len() + 1 + step.len());
@@ -830,14 +831,14 @@ impl BodyModel {
             }
         }
         if let Some(sigma) = settings.height_prior_m {
-            centres_at.frames(&state.joints, base, centres);
+            centres_at.points(&state.joints, base, centres);
             for i in (0..self.band_s.len()).filter(|&i| observed[i].is_some()) {
                 let z = centres[i].0.z;
                 r.push((z - self.geometry.radius) / sigma);
             }
         }
         if settings.floor {
-            floor_at.frames(&state.joints, base, floor);
+            floor_at.points(&state.joints, base, floor);
             let last = self.floor_s.len().saturating_sub(1);
             let mut support = Vec::with_capacity(self.floor_s.len());
             let (mut com, mut mass) = (nalgebra::Vector2::zeros(), 0.0);
