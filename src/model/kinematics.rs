@@ -425,7 +425,112 @@ impl AxisStations {
             }
         }
     }
+
+    /// How the stations' axis points and tangents move with the body's parameters:
+    /// first each section's two joints (`l1`, `l2`), then the rigid motions
+    /// `base_twists` of the whole body, each `(v, w)` moving a point `p` by
+    /// `v + w × p` and a tangent `t` by `w × t`. Written station by station into
+    /// `out`: entry `j·K + k` is `(∂p_j/∂θ_k, ∂t_j/∂θ_k)`, `K = 2·sections +
+    /// base_twists.len()`. `points` are [`AxisStations::points`] of the same
+    /// `joints` and `base`, called just before (its kept frames are used).
+    ///
+    /// A joint moves its own section's stations by the section's shape (differenced
+    /// at [`JOINT_STEP_M`]) and everything beyond its tip rigidly, by the twist of
+    /// the tip frame.
+    ///
+    /// # Panics
+    /// If `joints.len()` differs from the number of sections, or `points` is not
+    /// one entry per station.
+    pub fn derivatives(
+        &self,
+        joints: &[SectionJoints],
+        base: IsometryMatrix3<f64>,
+        base_twists: &[(Vector3<f64>, Vector3<f64>)],
+        points: &[AxisPoint],
+        out: &mut Vec<AxisPoint>,
+    ) {
+        let g = self.geometry;
+        assert_eq!(joints.len(), g.sections, "one SectionJoints per section");
+        assert_eq!(points.len(), self.count, "one axis point per station");
+        let (length, r) = (g.section_length, g.actuator_radius);
+        let gap = Translation3::new(0.0, 0.0, g.section_gap);
+        let columns = 2 * g.sections + base_twists.len();
+        out.clear();
+        out.resize(self.count * columns, (Point3::origin(), Vector3::zeros()));
+        let rigid =
+            |out: &mut Vec<AxisPoint>, j: usize, k: usize, (v, w): (Vector3<f64>, Vector3<f64>)| {
+                let (p, t) = points[j];
+                out[j * columns + k] = (Point3::from(v + w.cross(&p.coords)), w.cross(&t));
+            };
+        for (b, &twist) in base_twists.iter().enumerate() {
+            for j in 0..self.count {
+                rigid(out, j, 2 * g.sections + b, twist);
+            }
+        }
+        let h = JOINT_STEP_M;
+        let mut frame = base;
+        for (k, &q) in joints.iter().enumerate() {
+            let fresh;
+            let (tip, local) = match &self.kept[k] {
+                Some(kept) if kept.0 == q => (kept.1, &kept.2),
+                _ => {
+                    fresh = self.inside[k]
+                        .iter()
+                        .map(|&(_, xi)| {
+                            let f = section_frame(q, xi, length, r);
+                            (f.translation.vector, f.rotation.matrix().column(2).into())
+                        })
+                        .collect::<Vec<_>>();
+                    (section_frame(q, 1.0, length, r), &fresh)
+                }
+            };
+            let rotation = *frame.rotation.matrix();
+            for l in 0..2 {
+                let mut moved = q;
+                if l == 0 {
+                    moved.l1 += h;
+                } else {
+                    moved.l2 += h;
+                }
+                let column = 2 * k + l;
+                for (&(j, xi), (at, along)) in self.inside[k].iter().zip(local) {
+                    let f = section_frame(moved, xi, length, r);
+                    let dp = (f.translation.vector - at) / h;
+                    let dt = (f.rotation.matrix().column(2) - along) / h;
+                    out[j * columns + column] = (Point3::from(rotation * dp), rotation * dt);
+                }
+                // The tip's twist, in the world: beyond the tip the body moves rigidly.
+                let moved_tip = section_frame(moved, 1.0, length, r);
+                let spin = (moved_tip.rotation.matrix() - tip.rotation.matrix()) / h
+                    * tip.rotation.matrix().transpose();
+                let w_local = Vector3::new(
+                    (spin[(2, 1)] - spin[(1, 2)]) / 2.0,
+                    (spin[(0, 2)] - spin[(2, 0)]) / 2.0,
+                    (spin[(1, 0)] - spin[(0, 1)]) / 2.0,
+                );
+                let dt_local = (moved_tip.translation.vector - tip.translation.vector) / h;
+                let w = rotation * w_local;
+                let origin = frame * Point3::from(tip.translation.vector);
+                let v = rotation * dt_local - w.cross(&origin.coords);
+                for &(j, _) in &self.gaps[k] {
+                    rigid(out, j, column, (v, w));
+                }
+                for later in k + 1..g.sections {
+                    for &(j, _) in self.inside[later].iter().chain(&self.gaps[later]) {
+                        rigid(out, j, column, (v, w));
+                    }
+                }
+            }
+            if k + 1 < g.sections {
+                frame = frame * tip * gap;
+            }
+        }
+    }
 }
+
+/// The step (m of actuator length) by which [`AxisStations::derivatives`] differences
+/// a section's shape.
+pub const JOINT_STEP_M: f64 = 1e-7;
 
 #[cfg(test)]
 mod tests {

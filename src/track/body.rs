@@ -194,9 +194,6 @@ pub struct FitSettings {
     pub prior_scale: f64,
     /// Whether the bands' image shapes (covariances) are fitted too.
     pub shape: bool,
-    /// Whether the Jacobian is updated by Broyden's rule between full evaluations
-    /// (fast, for a warm start from the previous frame).
-    pub broyden: bool,
     /// If set, band heights are pulled towards the skin radius with this standard
     /// deviation (m): a snake lies mostly on the floor, which picks the right one of
     /// the mirror-image shapes a single view allows when starting from nothing.
@@ -242,7 +239,6 @@ pub(crate) const DEFAULT_FIT: FitSettings = FitSettings {
     floor: true,
     prior_scale: 1.0,
     shape: true,
-    broyden: true,
     height_prior_m: None,
     rest: Rest::Facet,
     blur: true,
@@ -263,7 +259,6 @@ impl FitSettings {
             floor: false,
             prior_scale: 20.0,
             shape: false,
-            broyden: true,
             height_prior_m: Some(0.03),
             rest: Rest::Facet,
             blur: false,
@@ -304,6 +299,45 @@ pub fn reset_warm_start() {
 /// holds `at`, else a big-M start). `None` if `at` lies outside
 /// the points' outline in the plane.
 pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64> {
+    lower_hull(points, at).map(|hull| hull.height)
+}
+
+/// Where [`lower_hull`] found the hull's height: the facet's corners, their weights
+/// and the facet's slope.
+#[derive(Debug, Clone, Copy)]
+struct HullFacet {
+    height: f64,
+    /// Indices of the facet's corners in the points (`≥ points.len()`: an
+    /// artificial corner, weight zero).
+    corners: [usize; 3],
+    /// The corners' convex weights `λ`.
+    weights: Vector3<f64>,
+    /// The facet's slope `(∂z/∂x, ∂z/∂y)`.
+    slope: nalgebra::Vector2<f64>,
+}
+
+impl HullFacet {
+    /// How the height moves when the corners move by `moved(i)` and `at` by `at`
+    /// (for the facet held): `Σ λᵢ (dzᵢ − slope·(dxyᵢ − d_at))`.
+    fn derivative(
+        &self,
+        n: usize,
+        moved: impl Fn(usize) -> Vector3<f64>,
+        at: nalgebra::Vector2<f64>,
+    ) -> f64 {
+        let mut d = 0.0;
+        for (&i, &w) in self.corners.iter().zip(self.weights.iter()) {
+            if i < n && w != 0.0 {
+                let m = moved(i);
+                d += w * (m.z - self.slope.dot(&(m.xy() - at)));
+            }
+        }
+        d
+    }
+}
+
+/// [`lower_hull_height`] with the facet found.
+fn lower_hull(points: &[Point3<f64>], at: &Point2<f64>) -> Option<HullFacet> {
     const BIG: f64 = 1e4;
     const EPS: f64 = 1e-12;
     let n = points.len();
@@ -353,7 +387,12 @@ pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64
                 return None;
             }
             LAST_BASIS.with(|last| last.set(Some(basis)));
-            return Some(costs.dot(&value));
+            return Some(HullFacet {
+                height: costs.dot(&value),
+                corners: basis,
+                weights: value,
+                slope: nalgebra::Vector2::new(duals[1], duals[2]),
+            });
         };
         let direction = inverse * column(entering);
         let mut leaving: Option<(usize, f64)> = None;
@@ -388,6 +427,27 @@ pub fn lower_hull_height(points: &[Point3<f64>], at: &Point2<f64>) -> Option<f64
     None
 }
 
+/// The step by which [`BodyModel::jacobian`] differences a band's appearance in its
+/// axis points (m) and tangents.
+const APPEARANCE_STEP: f64 = 1e-7;
+
+/// The right Jacobian of the rotation vector `ω`: `exp(ω + δ) ≈ exp(ω)·exp(J_r(ω)·δ)`,
+/// `J_r = I − (1 − cos θ)/θ²·[ω]× + (θ − sin θ)/θ³·[ω]×²` (series below θ = 1e-4).
+fn right_jacobian(omega: &Vector3<f64>) -> Matrix3<f64> {
+    let theta2 = omega.norm_squared();
+    let k = omega.cross_matrix();
+    let (a, b) = if theta2 < 1e-8 {
+        (0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0)
+    } else {
+        let theta = theta2.sqrt();
+        (
+            (1.0 - theta.cos()) / theta2,
+            (theta - theta.sin()) / (theta2 * theta),
+        )
+    };
+    Matrix3::identity() - k * a + k * k * b
+}
+
 /// A step that lowers a fit's cost by less than this share of it has converged: a fit
 /// crawling along a valley of the floor's piecewise-linear hull took dozens of
 /// full-Jacobian steps for a tenth of a percent of its cost.
@@ -410,55 +470,58 @@ fn prior_sigma(k: usize, n: usize, settings: &FitSettings) -> f64 {
     scale * settings.prior_scale
 }
 
-/// Levenberg–Marquardt on `eval` from x = 0; the solution and the iterations used.
-/// It stops when a step gains less than [`NEGLIGIBLE_GAIN`] of the cost, or after
-/// `max_iterations`. `known` gives the Jacobian's columns that do not change with x
-/// (parameters that enter the residuals linearly), which are then not differenced.
-///
-/// The Jacobian is computed by forward differences (the last six parameters, a
-/// rotation vector and the blur, get a larger step) once, then kept up to date by
-/// Broyden's rank-one update after every accepted step (one evaluation per iteration
-/// instead of one per parameter); it is recomputed in full only when a step fails
-/// (with `broyden` off, after every step).
+/// The Jacobian of `eval` at `x` (where it is `r`) by forward differences (the last
+/// six parameters, a rotation vector and the blur, get a larger step); `known` gives
+/// the columns that do not change with x (parameters that enter the residuals
+/// linearly), which are not differenced.
+fn numeric_jacobian(
+    eval: &impl Fn(&DVector<f64>) -> DVector<f64>,
+    x: &DVector<f64>,
+    r: &DVector<f64>,
+    known: &[(usize, DVector<f64>)],
+) -> DMatrix<f64> {
+    let m = x.len();
+    let mut jac = DMatrix::zeros(r.len(), m);
+    let mut xk = x.clone();
+    for k in 0..m {
+        if let Some((_, column)) = known.iter().find(|(j, _)| *j == k) {
+            jac.set_column(k, column);
+            continue;
+        }
+        let h = if k + 6 < m { 1e-7 } else { 1e-6 };
+        xk[k] = x[k] + h;
+        let rk = eval(&xk);
+        xk[k] = x[k];
+        let rows = r.len();
+        let column = &mut jac.as_mut_slice()[k * rows..(k + 1) * rows];
+        for (d, (a, b)) in column
+            .iter_mut()
+            .zip(rk.as_slice().iter().zip(r.as_slice()))
+        {
+            *d = (a - b) / h;
+        }
+    }
+    jac
+}
+
+/// Levenberg–Marquardt on `eval` from x = 0, with the Jacobian `jacobian(x, r)` at
+/// every accepted step (`r = eval(x)`); the solution and the iterations used. It stops
+/// when a step gains less than [`NEGLIGIBLE_GAIN`] of the cost, when no damping
+/// finds a step that lowers it, or after `max_iterations`.
 fn minimise(
     m: usize,
     eval: impl Fn(&DVector<f64>) -> DVector<f64>,
+    jacobian: impl Fn(&DVector<f64>, &DVector<f64>) -> DMatrix<f64>,
     max_iterations: usize,
-    broyden: bool,
-    known: &[(usize, DVector<f64>)],
 ) -> (DVector<f64>, usize) {
-    let numeric = |x: &DVector<f64>, r: &DVector<f64>| {
-        let mut jac = DMatrix::zeros(r.len(), m);
-        let mut xk = x.clone();
-        for k in 0..m {
-            if let Some((_, column)) = known.iter().find(|(j, _)| *j == k) {
-                jac.set_column(k, column);
-                continue;
-            }
-            let h = if k + 6 < m { 1e-7 } else { 1e-6 };
-            xk[k] = x[k] + h;
-            let rk = eval(&xk);
-            xk[k] = x[k];
-            let rows = r.len();
-            let column = &mut jac.as_mut_slice()[k * rows..(k + 1) * rows];
-            for (d, (a, b)) in column
-                .iter_mut()
-                .zip(rk.as_slice().iter().zip(r.as_slice()))
-            {
-                *d = (a - b) / h;
-            }
-        }
-        jac
-    };
     let mut x = DVector::zeros(m);
     let mut r = eval(&x);
     let mut cost = r.norm_squared();
     let mut lambda = 1e-3;
     let mut iterations = 0;
-    let mut jac = numeric(&x, &r);
-    let mut fresh = true;
     while iterations < max_iterations {
         iterations += 1;
+        let jac = jacobian(&x, &r);
         let jt = jac.transpose();
         let a = &jt * &jac;
         let g = &jt * &r;
@@ -477,7 +540,7 @@ fn minimise(
             let r_new = eval(&x_new);
             let c_new = r_new.norm_squared();
             if c_new.is_finite() && c_new < cost {
-                step = Some((cost - c_new, delta, r_new, std::mem::take(&mut r)));
+                step = Some((cost - c_new, delta, r_new));
                 x = x_new;
                 cost = c_new;
                 lambda = (lambda / 3.0).max(1e-9);
@@ -485,37 +548,12 @@ fn minimise(
             }
             lambda *= 4.0;
         }
-        match step {
-            Some((gain, delta, r_new, previous)) => {
-                let dd = delta.norm_squared();
-                r = r_new;
-                if gain < NEGLIGIBLE_GAIN * cost || cost < 1e-12 || dd.sqrt() < 1e-10 {
-                    break;
-                }
-                if broyden {
-                    // Broyden: J += (Δr − J·Δx)·Δxᵀ / |Δx|².
-                    if dd > 0.0 {
-                        let miss = &r - &previous - &jac * &delta;
-                        let rows = miss.len();
-                        let columns = jac.as_mut_slice().chunks_exact_mut(rows);
-                        for (column, dk) in columns.zip(delta.as_slice()) {
-                            for (j, mi) in column.iter_mut().zip(miss.as_slice()) {
-                                *j += mi * dk / dd;
-                            }
-                        }
-                    }
-                    fresh = false;
-                } else {
-                    jac = numeric(&x, &r);
-                }
-            }
-            None if !fresh => {
-                // The updated Jacobian led nowhere: start again from the real one.
-                jac = numeric(&x, &r);
-                fresh = true;
-                lambda = (lambda * 1e-3).max(1e-6);
-            }
-            None => break,
+        let Some((gain, delta, r_new)) = step else {
+            break;
+        };
+        r = r_new;
+        if gain < NEGLIGIBLE_GAIN * cost || cost < 1e-12 || delta.norm() < 1e-10 {
+            break;
         }
     }
     (x, iterations)
@@ -547,6 +585,8 @@ pub struct BodyModel {
 struct Scratch {
     stations: [AxisStations; 3],
     points: [Vec<AxisPoint>; 3],
+    /// Room for [`AxisStations::derivatives`].
+    moved: Vec<AxisPoint>,
 }
 
 impl BodyModel {
@@ -787,6 +827,7 @@ impl BodyModel {
         Scratch {
             stations: self.stations.clone(),
             points: Default::default(),
+            moved: Vec::new(),
         }
     }
 
@@ -873,47 +914,214 @@ impl BodyModel {
         DVector::from_vec(r)
     }
 
-    /// The columns of [`BodyModel::residuals`]' Jacobian for the blur, which enters
-    /// them linearly: `1/COV_SIGMA` in each band's covariance entries (`√2/COV_SIGMA`
-    /// in the cross term), and its prior; in the residuals' order.
-    fn blur_columns(
+    /// The Jacobian of [`BodyModel::residuals`] at `state` (reached by `step`), in
+    /// closed form but for two small differenced parts: each section's shape
+    /// ([`AxisStations::derivatives`]) and each band's appearance as a function of its
+    /// axis points and tangents (six inputs, twelve for an end band, stepped by
+    /// [`APPEARANCE_STEP`]). The rest is the chain rule: the base moves the body
+    /// rigidly (the rotation through the right Jacobian of its rotation vector), the
+    /// floor samples' lowest points follow their axis points and tangents, and the
+    /// height of the lower hull under the centre of mass moves with the facet it was
+    /// found on held (the linear program's sensitivity).
+    fn jacobian(
         &self,
         state: &BodyState,
+        step: &DVector<f64>,
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
-    ) -> Vec<(usize, DVector<f64>)> {
+        scratch: &mut Scratch,
+    ) -> DMatrix<f64> {
         let n = state.joints.len();
-        let p = 2 * n + 6;
-        let mut rows: Vec<[f64; 3]> = Vec::new();
-        for obs in observed.iter().flatten() {
-            rows.extend([[0.0; 3]; 2]);
-            if obs.cov.is_some() && settings.shape {
-                rows.push([1.0 / COV_SIGMA, 0.0, 0.0]);
-                rows.push([0.0, std::f64::consts::SQRT_2 / COV_SIGMA, 0.0]);
-                rows.push([0.0, 0.0, 1.0 / COV_SIGMA]);
+        let m = state.params();
+        let p0 = 2 * n;
+        let base = IsometryMatrix3::from_parts(state.position.into(), state.rotation);
+        // The base's six parameters as rigid motions of the body.
+        let omega = Vector3::new(step[p0 + 3], step[p0 + 4], step[p0 + 5]);
+        let right = right_jacobian(&omega);
+        let rotation = state.rotation.matrix() * right;
+        let mut twists = [(Vector3::zeros(), Vector3::zeros()); 6];
+        for c in 0..3 {
+            twists[c].0[c] = 1.0;
+            let w: Vector3<f64> = rotation.column(c).into();
+            twists[3 + c] = (-w.cross(&state.position), w);
+        }
+        let columns = 2 * n + 6;
+        let [bands_at, floor_at, centres_at] = &mut scratch.stations;
+        let [bands, floor, centres] = &mut scratch.points;
+        let mut moved = std::mem::take(&mut scratch.moved);
+        let mut rows: Vec<f64> = Vec::new();
+        // One row of the Jacobian, its first `columns` entries from `fill`.
+        let push = |rows: &mut Vec<f64>, fill: &dyn Fn(&mut [f64])| {
+            let start = rows.len();
+            rows.resize(start + m, 0.0);
+            fill(&mut rows[start..start + columns]);
+        };
+        bands_at.points(&state.joints, base, bands);
+        bands_at.derivatives(&state.joints, base, &twists, bands, &mut moved);
+        let nb = self.band_s.len();
+        let length = self.geometry.total_length();
+        let h = APPEARANCE_STEP;
+        for (i, obs) in observed.iter().enumerate() {
+            let Some(obs) = obs else { continue };
+            let (a, b) = self.paint[i];
+            let ends: Vec<usize> = [0.0, length]
+                .into_iter()
+                .enumerate()
+                .filter(|&(_, at)| (a - at).abs() <= 1e-9 || (b - at).abs() <= 1e-9)
+                .map(|(e, _)| nb + e)
+                .collect();
+            // The stations this band's appearance reads: its paint's middle, and the
+            // ends it is painted at.
+            let inputs: Vec<usize> = std::iter::once(i).chain(ends.iter().copied()).collect();
+            let look = |at: &[AxisPoint]| -> Option<[f64; 5]> {
+                let a = self.appearance_at(i, &at[0], |e| {
+                    ends.iter()
+                        .position(|&j| j == nb + e)
+                        .map_or(bands[nb + e], |k| at[1 + k])
+                })?;
+                Some([a.centre.x, a.centre.y, a.cov[0], a.cov[1], a.cov[2]])
+            };
+            let here: Vec<AxisPoint> = inputs.iter().map(|&j| bands[j]).collect();
+            let shape = obs.cov.is_some() && settings.shape;
+            let scales = [
+                1.0 / PIXEL_SIGMA,
+                1.0 / PIXEL_SIGMA,
+                1.0 / COV_SIGMA,
+                std::f64::consts::SQRT_2 / COV_SIGMA,
+                1.0 / COV_SIGMA,
+            ];
+            let count = if shape { 5 } else { 2 };
+            let mut d = vec![[0.0; 5]; columns];
+            if let Some(base_look) = look(&here) {
+                let mut probe = here.clone();
+                for (slot, &j) in inputs.iter().enumerate() {
+                    for c in 0..6 {
+                        let saved = probe[slot];
+                        if c < 3 {
+                            probe[slot].0[c] += h;
+                        } else {
+                            probe[slot].1[c - 3] += h;
+                        }
+                        let partial = look(&probe).map(|v| {
+                            let mut g = [0.0; 5];
+                            for r in 0..5 {
+                                g[r] = (v[r] - base_look[r]) / h;
+                            }
+                            g
+                        });
+                        probe[slot] = saved;
+                        let Some(g) = partial else { continue };
+                        for (k, dk) in d.iter_mut().enumerate() {
+                            let (dp, dt) = moved[j * columns + k];
+                            let along = if c < 3 { dp[c] } else { dt[c - 3] };
+                            for r in 0..5 {
+                                dk[r] += g[r] * along;
+                            }
+                        }
+                    }
+                }
+            }
+            for r in 0..count {
+                let start = rows.len();
+                push(&mut rows, &|row| {
+                    for (x, dk) in row.iter_mut().zip(&d) {
+                        *x = dk[r] * scales[r];
+                    }
+                });
+                if r >= 2 {
+                    // The blur enters its own covariance entry linearly.
+                    rows[start + p0 + 6 + (r - 2)] = scales[r];
+                }
             }
         }
-        if settings.height_prior_m.is_some() {
-            rows.extend(observed.iter().flatten().map(|_| [0.0; 3]));
+        if let Some(sigma) = settings.height_prior_m {
+            centres_at.points(&state.joints, base, centres);
+            centres_at.derivatives(&state.joints, base, &twists, centres, &mut moved);
+            for i in (0..nb).filter(|&i| observed[i].is_some()) {
+                push(&mut rows, &|row| {
+                    for (k, x) in row.iter_mut().enumerate() {
+                        *x = moved[i * columns + k].0.z / sigma;
+                    }
+                });
+            }
         }
         if settings.floor {
-            rows.extend((0..=self.floor_s.len()).map(|_| [0.0; 3]));
-        }
-        for k in 0..state.params() {
-            let mut row = [0.0; 3];
-            if k >= p {
-                row[k - p] = 1.0 / prior_sigma(k, n, settings);
+            floor_at.points(&state.joints, base, floor);
+            floor_at.derivatives(&state.joints, base, &twists, floor, &mut moved);
+            let radius = self.geometry.radius;
+            let count = self.floor_s.len();
+            let last = count.saturating_sub(1);
+            // The lowest skin points, and how they move: with the tangent's height
+            // t_z, across = √(1 − t_z²), the lowest point is the axis point plus
+            // (t_xy·ρ·t_z/across, −ρ·across).
+            let mut support = Vec::with_capacity(count);
+            let mut lowest_moved = vec![Vector3::zeros(); count * columns];
+            let (mut com, mut mass) = (nalgebra::Vector2::zeros(), 0.0);
+            let mut com_moved = vec![nalgebra::Vector2::zeros(); columns];
+            for (j, (p, axis)) in self.lowest_points(floor).enumerate() {
+                support.push(p);
+                let w = if j == 0 || j == last { 0.5 } else { 1.0 };
+                com += axis.coords.xy() * w;
+                mass += w;
+                let t = floor[j].1;
+                let tz = t.z.clamp(-1.0, 1.0);
+                let across = (1.0 - tz * tz).sqrt();
+                for k in 0..columns {
+                    let (dp, dt) = moved[j * columns + k];
+                    let mut dl = dp.coords;
+                    if across > 1e-9 {
+                        let side = dt.xy() * (radius * tz / across)
+                            + t.xy() * (radius * dt.z / (across * across * across));
+                        dl.x += side.x;
+                        dl.y += side.y;
+                        dl.z += radius * tz * dt.z / across;
+                    }
+                    lowest_moved[j * columns + k] = dl;
+                    com_moved[k] += dp.coords.xy() * w;
+                }
             }
-            rows.push(row);
+            let mut lowest = (f64::INFINITY, 0);
+            for (j, p) in support.iter().enumerate() {
+                if p.z < lowest.0 {
+                    lowest = (p.z, j);
+                }
+                push(&mut rows, &|row| {
+                    if p.z < 0.0 {
+                        for (k, x) in row.iter_mut().enumerate() {
+                            *x = lowest_moved[j * columns + k].z / FLOOR_SIGMA_M;
+                        }
+                    }
+                });
+            }
+            let facet = match settings.rest {
+                Rest::Facet => lower_hull(&support, &Point2::from(com / mass)),
+                Rest::Lowest => None,
+            };
+            push(&mut rows, &|row| {
+                for (k, x) in row.iter_mut().enumerate() {
+                    *x = match facet {
+                        Some(f) => f.derivative(
+                            count,
+                            |i| lowest_moved[i * columns + k],
+                            com_moved[k] / mass,
+                        ),
+                        None => lowest_moved[lowest.1 * columns + k].z,
+                    } / REST_SIGMA_M;
+                }
+            });
         }
-        (0..3)
-            .map(|j| {
-                (
-                    p + j,
-                    DVector::from_iterator(rows.len(), rows.iter().map(|r| r[j])),
-                )
-            })
-            .collect()
+        scratch.moved = moved;
+        let data = rows.len() / m;
+        let mut jac = DMatrix::zeros(data + m, m);
+        for r in 0..data {
+            for k in 0..m {
+                jac[(r, k)] = rows[r * m + k];
+            }
+        }
+        for k in 0..m {
+            jac[(data + k, k)] = 1.0 / prior_sigma(k, n, settings);
+        }
+        jac
     }
 
     /// Fits the body to `observed` band centres (one entry per band, `None` where not
@@ -929,14 +1137,11 @@ impl BodyModel {
             let scratch = &mut *scratch.borrow_mut();
             self.residuals(&start.stepped(x), x, observed, settings, scratch)
         };
-        let known = self.blur_columns(start, observed, settings);
-        let (x, iterations) = minimise(
-            start.params(),
-            eval,
-            settings.iterations,
-            settings.broyden,
-            &known,
-        );
+        let jacobian = |x: &DVector<f64>, _: &DVector<f64>| {
+            let scratch = &mut *scratch.borrow_mut();
+            self.jacobian(&start.stepped(x), x, observed, settings, scratch)
+        };
+        let (x, iterations) = minimise(start.params(), eval, jacobian, settings.iterations);
         let state = start.stepped(&x);
         let pose = state.pose(self.geometry);
         let residuals_px: Vec<Option<f64>> = observed
@@ -1002,7 +1207,15 @@ impl BodyModel {
                     .collect();
                 DVector::from_vec(r)
             };
-            state = from.stepped(&minimise(from.params(), eval, 200, false, &[]).0);
+            state = from.stepped(
+                &minimise(
+                    from.params(),
+                    eval,
+                    |x, r| numeric_jacobian(&eval, x, r, &[]),
+                    200,
+                )
+                .0,
+            );
             if upto == targets.len() {
                 return state;
             }
@@ -1155,9 +1368,8 @@ impl BodyModel {
             Search::Ends => self.best_lifted(fit, observed),
             Search::Quick => fit,
         };
-        // A last polish with the full Jacobian every iteration.
+        // A last polish, with more iterations.
         let precise = FitSettings {
-            broyden: false,
             iterations: 30,
             ..HELD
         };
@@ -1425,45 +1637,83 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn the_blur_columns_are_the_residuals_derivatives() {
-        // The blur's Jacobian columns, given in closed form, against differences of
-        // the residuals themselves, for each kind of fit.
-        let model = model(30.0);
-        let truth = resting_state(&model, &truth_state(&model));
-        let pose = truth.pose(model.geometry);
-        let observed: Vec<Option<BandObservation>> = (0..13)
-            .map(|i| {
-                let a = model.appearance(&pose, i)?;
-                Some(BandObservation {
-                    centre: a.centre,
-                    // One band without a trusted shape.
-                    cov: (i != 5).then_some(a.cov),
+    fn the_jacobian_is_the_residuals_derivatives() {
+        // The Jacobian in closed form against central differences of the residuals
+        // themselves, for each kind of fit, away from x = 0 (the rotation vector's
+        // right Jacobian) and with the body pressed a little into the floor (the floor
+        // constraints active).
+        for tilt in [0.0, 30.0] {
+            let model = model(tilt);
+            let truth = resting_state(&model, &truth_state(&model));
+            let pose = truth.pose(model.geometry);
+            let observed: Vec<Option<BandObservation>> = (0..13)
+                .map(|i| {
+                    let a = model.appearance(&pose, i)?;
+                    Some(BandObservation {
+                        centre: a.centre + nalgebra::Vector2::new(0.7, -0.4),
+                        // One band unseen, one without a trusted shape.
+                        cov: (i != 5).then_some(a.cov),
+                    })
+                    .filter(|_| i != 8)
                 })
-            })
-            .collect();
-        for settings in [FitSettings::default(), FitSettings::from_scratch(), HELD] {
-            let m = truth.params();
-            let eval = |x: &DVector<f64>| {
-                model.residuals(
-                    &truth.stepped(x),
-                    x,
+                .collect();
+            let mut start = truth.clone();
+            start.position.z -= 0.004;
+            let m = start.params();
+            let mut x = DVector::zeros(m);
+            for k in 0..m {
+                x[k] = 1e-3 * ((k * 7 % 5) as f64 - 2.0);
+            }
+            x[m - 6] = 0.2;
+            x[m - 5] = -0.1;
+            let lowest = FitSettings {
+                rest: Rest::Lowest,
+                ..FitSettings::default()
+            };
+            for settings in [
+                FitSettings::default(),
+                FitSettings::from_scratch(),
+                HELD,
+                lowest,
+            ] {
+                let eval = |x: &DVector<f64>| {
+                    model.residuals(
+                        &start.stepped(x),
+                        x,
+                        &observed,
+                        &settings,
+                        &mut model.scratch(),
+                    )
+                };
+                let analytic = model.jacobian(
+                    &start.stepped(&x),
+                    &x,
                     &observed,
                     &settings,
                     &mut model.scratch(),
-                )
-            };
-            let r0 = eval(&DVector::zeros(m));
-            for (k, column) in model.blur_columns(&truth, &observed, &settings) {
-                let h = 1e-3;
-                let mut x = DVector::zeros(m);
-                x[k] = h;
-                let numeric = (eval(&x) - &r0) / h;
-                assert_eq!(numeric.len(), column.len());
-                let worst = (numeric - &column).abs().max();
-                assert!(
-                    worst < 1e-6 * column.abs().max(),
-                    "parameter {k}: off by {worst}"
                 );
+                let r0 = eval(&x);
+                assert_eq!(analytic.shape(), (r0.len(), m));
+                let floor_active =
+                    settings.floor && r0.iter().skip(r0.len() - m - 30).take(29).any(|&v| v < 0.0);
+                assert!(
+                    !settings.floor || floor_active,
+                    "no floor constraint active"
+                );
+                for k in 0..m {
+                    let h = if k + 6 < m { 1e-6 } else { 1e-5 };
+                    let (mut up, mut down) = (x.clone(), x.clone());
+                    up[k] += h;
+                    down[k] -= h;
+                    let numeric = (eval(&up) - eval(&down)) / (2.0 * h);
+                    let column = analytic.column(k);
+                    let scale = numeric.abs().max().max(1.0);
+                    let worst = (&numeric - column).abs().max();
+                    assert!(
+                        worst < 1e-4 * scale,
+                        "tilt {tilt}, {settings:?}, parameter {k}: off by {worst} of {scale}"
+                    );
+                }
             }
         }
     }

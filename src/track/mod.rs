@@ -522,7 +522,8 @@ impl Tracker {
                 // Tipping from where the fit at rest put the body, and from `start`
                 // (when following, the last frame's body): a body already tipping
                 // there is pulled back onto a facet by the fit at rest, and from
-                // there the tipping fit often does not find its way back.
+                // there the tipping fit can stop short of it, or reach its bands
+                // with the body a little off (the prior pulls towards the start).
                 let [here, last] =
                     [&fit.state, start].map(|from| self.model.fit(from, observed, &TIPPING_FIT));
                 let tipping = if last.rms_px < here.rms_px {
@@ -1302,8 +1303,10 @@ mod tests {
     /// outliers); they are kept, the body fitted tipping.
     #[test]
     fn bands_only_a_tipping_body_reaches_are_kept_not_left_out() {
-        // (camera tilt °, tail raised by, body turned by (rad)): tail 29 and 25 cm up.
-        for (tilt, phi, angle) in [(30.0, 0.8, 0.5), (30.0, 0.0, 0.6)] {
+        // (camera tilt °, tail raised by, body turned by (rad)). Turned by 0.5 rad
+        // instead of 0.6, the first body at rest reaches every band since the fit's
+        // Jacobian is exact.
+        for (tilt, phi, angle) in [(30.0, 0.8, 0.6), (30.0, 0.0, 0.6)] {
             let model = body::tests::model(tilt);
             let truth = tipped(&model, phi, angle);
             let pose = truth.pose(model.geometry);
@@ -1387,9 +1390,11 @@ mod tests {
     }
 
     /// A body tipping over, followed from the last frame's body (here the truth
-    /// itself, already tipping): the fit at rest pulls it back onto a facet, and
-    /// the tipping fit started from there stops short (an F test it does not pass);
-    /// the tipping fit started from the last frame's body finds it.
+    /// itself, already tipping): the fit at rest pulls it back onto a facet; the
+    /// tipping fit started from there reaches the bands (< 0.05 px) but, measured,
+    /// with band 7 2.5 mm off at 15° of tilt (with the Broyden-updated Jacobian of
+    /// before it stopped short of them); the tipping fit started from the last
+    /// frame's body finds the body within 2 mm.
     #[test]
     fn a_body_already_tipping_is_followed_tipping() {
         // (camera tilt °, tail raised by, body turned by (rad)).
@@ -1407,8 +1412,8 @@ mod tests {
                 rest.rms_px
             );
             assert!(
-                !tipping_demanded(&rest, &from_rest, &all),
-                "tilt {tilt}: tipping from rest reached {} px",
+                tipping_demanded(&rest, &from_rest, &all) && from_rest.rms_px < 0.05,
+                "tilt {tilt}: tipping from rest stopped at {} px",
                 from_rest.rms_px
             );
             let mut observed = all.clone();
