@@ -587,6 +587,8 @@ struct Scratch {
     points: [Vec<AxisPoint>; 3],
     /// Room for [`AxisStations::derivatives`].
     moved: Vec<AxisPoint>,
+    /// Room for one band's rows of the Jacobian, by column.
+    chain: Vec<[f64; 5]>,
 }
 
 impl BodyModel {
@@ -828,6 +830,7 @@ impl BodyModel {
             stations: self.stations.clone(),
             points: Default::default(),
             moved: Vec::new(),
+            chain: Vec::new(),
         }
     }
 
@@ -930,6 +933,7 @@ impl BodyModel {
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
         scratch: &mut Scratch,
+        rows: usize,
     ) -> DMatrix<f64> {
         let n = state.joints.len();
         let m = state.params();
@@ -937,8 +941,7 @@ impl BodyModel {
         let base = IsometryMatrix3::from_parts(state.position.into(), state.rotation);
         // The base's six parameters as rigid motions of the body.
         let omega = Vector3::new(step[p0 + 3], step[p0 + 4], step[p0 + 5]);
-        let right = right_jacobian(&omega);
-        let rotation = state.rotation.matrix() * right;
+        let rotation = state.rotation.matrix() * right_jacobian(&omega);
         let mut twists = [(Vector3::zeros(), Vector3::zeros()); 6];
         for c in 0..3 {
             twists[c].0[c] = 1.0;
@@ -946,54 +949,62 @@ impl BodyModel {
             twists[3 + c] = (-w.cross(&state.position), w);
         }
         let columns = 2 * n + 6;
-        let [bands_at, floor_at, centres_at] = &mut scratch.stations;
-        let [bands, floor, centres] = &mut scratch.points;
-        let mut moved = std::mem::take(&mut scratch.moved);
-        let mut rows: Vec<f64> = Vec::new();
-        // One row of the Jacobian, its first `columns` entries from `fill`.
-        let push = |rows: &mut Vec<f64>, fill: &dyn Fn(&mut [f64])| {
-            let start = rows.len();
-            rows.resize(start + m, 0.0);
-            fill(&mut rows[start..start + columns]);
-        };
+        let mut jac = DMatrix::zeros(rows, m);
+        let Scratch {
+            stations: [bands_at, floor_at, centres_at],
+            points: [bands, floor, centres],
+            moved,
+            chain,
+        } = scratch;
         bands_at.points(&state.joints, base, bands);
-        bands_at.derivatives(&state.joints, base, &twists, bands, &mut moved);
+        bands_at.derivatives(&state.joints, base, &twists, bands, moved);
+        let bands: &[AxisPoint] = bands;
         let nb = self.band_s.len();
         let length = self.geometry.total_length();
         let h = APPEARANCE_STEP;
+        let scales = [
+            1.0 / PIXEL_SIGMA,
+            1.0 / PIXEL_SIGMA,
+            1.0 / COV_SIGMA,
+            std::f64::consts::SQRT_2 / COV_SIGMA,
+            1.0 / COV_SIGMA,
+        ];
+        let mut row = 0;
         for (i, obs) in observed.iter().enumerate() {
             let Some(obs) = obs else { continue };
-            let (a, b) = self.paint[i];
-            let ends: Vec<usize> = [0.0, length]
-                .into_iter()
-                .enumerate()
-                .filter(|&(_, at)| (a - at).abs() <= 1e-9 || (b - at).abs() <= 1e-9)
-                .map(|(e, _)| nb + e)
-                .collect();
             // The stations this band's appearance reads: its paint's middle, and the
             // ends it is painted at.
-            let inputs: Vec<usize> = std::iter::once(i).chain(ends.iter().copied()).collect();
-            let look = |at: &[AxisPoint]| -> Option<[f64; 5]> {
-                let a = self.appearance_at(i, &at[0], |e| {
-                    ends.iter()
+            let (a, b) = self.paint[i];
+            let mut inputs = [i; 3];
+            let mut count = 1;
+            for (e, at) in [0.0, length].into_iter().enumerate() {
+                if (a - at).abs() <= 1e-9 || (b - at).abs() <= 1e-9 {
+                    inputs[count] = nb + e;
+                    count += 1;
+                }
+            }
+            let inputs = &inputs[..count];
+            let look = |probe: &[AxisPoint; 3]| -> Option<[f64; 5]> {
+                let a = self.appearance_at(i, &probe[0], |e| {
+                    inputs[1..]
+                        .iter()
                         .position(|&j| j == nb + e)
-                        .map_or(bands[nb + e], |k| at[1 + k])
+                        .map_or(bands[nb + e], |k| probe[1 + k])
                 })?;
                 Some([a.centre.x, a.centre.y, a.cov[0], a.cov[1], a.cov[2]])
             };
-            let here: Vec<AxisPoint> = inputs.iter().map(|&j| bands[j]).collect();
-            let shape = obs.cov.is_some() && settings.shape;
-            let scales = [
-                1.0 / PIXEL_SIGMA,
-                1.0 / PIXEL_SIGMA,
-                1.0 / COV_SIGMA,
-                std::f64::consts::SQRT_2 / COV_SIGMA,
-                1.0 / COV_SIGMA,
-            ];
-            let count = if shape { 5 } else { 2 };
-            let mut d = vec![[0.0; 5]; columns];
-            if let Some(base_look) = look(&here) {
-                let mut probe = here.clone();
+            let used = if obs.cov.is_some() && settings.shape {
+                5
+            } else {
+                2
+            };
+            chain.clear();
+            chain.resize(columns, [0.0; 5]);
+            let mut probe = [bands[i]; 3];
+            for (slot, &j) in inputs.iter().enumerate() {
+                probe[slot] = bands[j];
+            }
+            if let Some(here) = look(&probe) {
                 for (slot, &j) in inputs.iter().enumerate() {
                     for c in 0..6 {
                         let saved = probe[slot];
@@ -1002,124 +1013,108 @@ impl BodyModel {
                         } else {
                             probe[slot].1[c - 3] += h;
                         }
-                        let partial = look(&probe).map(|v| {
-                            let mut g = [0.0; 5];
-                            for r in 0..5 {
-                                g[r] = (v[r] - base_look[r]) / h;
-                            }
-                            g
-                        });
+                        let stepped = look(&probe);
                         probe[slot] = saved;
-                        let Some(g) = partial else { continue };
-                        for (k, dk) in d.iter_mut().enumerate() {
-                            let (dp, dt) = moved[j * columns + k];
+                        let Some(stepped) = stepped else { continue };
+                        let mut g = [0.0; 5];
+                        for r in 0..used {
+                            g[r] = (stepped[r] - here[r]) / h;
+                        }
+                        let motion = &moved[j * columns..(j + 1) * columns];
+                        for (dk, (dp, dt)) in chain.iter_mut().zip(motion) {
                             let along = if c < 3 { dp[c] } else { dt[c - 3] };
-                            for r in 0..5 {
+                            for r in 0..used {
                                 dk[r] += g[r] * along;
                             }
                         }
                     }
                 }
             }
-            for r in 0..count {
-                let start = rows.len();
-                push(&mut rows, &|row| {
-                    for (x, dk) in row.iter_mut().zip(&d) {
-                        *x = dk[r] * scales[r];
-                    }
-                });
+            for r in 0..used {
+                for (k, dk) in chain.iter().enumerate() {
+                    jac[(row, k)] = dk[r] * scales[r];
+                }
                 if r >= 2 {
                     // The blur enters its own covariance entry linearly.
-                    rows[start + p0 + 6 + (r - 2)] = scales[r];
+                    jac[(row, p0 + 6 + (r - 2))] = scales[r];
                 }
+                row += 1;
             }
         }
         if let Some(sigma) = settings.height_prior_m {
             centres_at.points(&state.joints, base, centres);
-            centres_at.derivatives(&state.joints, base, &twists, centres, &mut moved);
+            centres_at.derivatives(&state.joints, base, &twists, centres, moved);
             for i in (0..nb).filter(|&i| observed[i].is_some()) {
-                push(&mut rows, &|row| {
-                    for (k, x) in row.iter_mut().enumerate() {
-                        *x = moved[i * columns + k].0.z / sigma;
-                    }
-                });
+                for k in 0..columns {
+                    jac[(row, k)] = moved[i * columns + k].0.z / sigma;
+                }
+                row += 1;
             }
         }
         if settings.floor {
             floor_at.points(&state.joints, base, floor);
-            floor_at.derivatives(&state.joints, base, &twists, floor, &mut moved);
+            floor_at.derivatives(&state.joints, base, &twists, floor, moved);
             let radius = self.geometry.radius;
-            let count = self.floor_s.len();
-            let last = count.saturating_sub(1);
-            // The lowest skin points, and how they move: with the tangent's height
-            // t_z, across = √(1 − t_z²), the lowest point is the axis point plus
-            // (t_xy·ρ·t_z/across, −ρ·across).
-            let mut support = Vec::with_capacity(count);
-            let mut lowest_moved = vec![Vector3::zeros(); count * columns];
-            let (mut com, mut mass) = (nalgebra::Vector2::zeros(), 0.0);
-            let mut com_moved = vec![nalgebra::Vector2::zeros(); columns];
-            for (j, (p, axis)) in self.lowest_points(floor).enumerate() {
-                support.push(p);
-                let w = if j == 0 || j == last { 0.5 } else { 1.0 };
-                com += axis.coords.xy() * w;
-                mass += w;
+            let last = self.floor_s.len().saturating_sub(1);
+            // How the lowest skin point of sample j moves with parameter k: with the
+            // tangent's height t_z and across = √(1 − t_z²), it is the axis point
+            // plus (t_xy·ρ·t_z/across, −ρ·across).
+            let lowest_moved = |j: usize, k: usize| -> Vector3<f64> {
+                let (dp, dt) = moved[j * columns + k];
                 let t = floor[j].1;
                 let tz = t.z.clamp(-1.0, 1.0);
                 let across = (1.0 - tz * tz).sqrt();
-                for k in 0..columns {
-                    let (dp, dt) = moved[j * columns + k];
-                    let mut dl = dp.coords;
-                    if across > 1e-9 {
-                        let side = dt.xy() * (radius * tz / across)
-                            + t.xy() * (radius * dt.z / (across * across * across));
-                        dl.x += side.x;
-                        dl.y += side.y;
-                        dl.z += radius * tz * dt.z / across;
-                    }
-                    lowest_moved[j * columns + k] = dl;
-                    com_moved[k] += dp.coords.xy() * w;
+                let mut dl = dp.coords;
+                if across > 1e-9 {
+                    let side = dt.xy() * (radius * tz / across)
+                        + t.xy() * (radius * dt.z / (across * across * across));
+                    dl.x += side.x;
+                    dl.y += side.y;
+                    dl.z += radius * tz * dt.z / across;
                 }
-            }
+                dl
+            };
+            let mut support = Vec::with_capacity(floor.len());
+            let (mut com, mut mass) = (nalgebra::Vector2::zeros(), 0.0);
+            let mut com_moved = vec![nalgebra::Vector2::zeros(); columns];
             let mut lowest = (f64::INFINITY, 0);
-            for (j, p) in support.iter().enumerate() {
+            for (j, (p, axis)) in self.lowest_points(floor).enumerate() {
+                let w = if j == 0 || j == last { 0.5 } else { 1.0 };
+                com += axis.coords.xy() * w;
+                mass += w;
+                for (dc, (dp, _)) in com_moved
+                    .iter_mut()
+                    .zip(&moved[j * columns..(j + 1) * columns])
+                {
+                    *dc += dp.coords.xy() * w;
+                }
+                if p.z < 0.0 {
+                    for k in 0..columns {
+                        jac[(row, k)] = lowest_moved(j, k).z / FLOOR_SIGMA_M;
+                    }
+                }
                 if p.z < lowest.0 {
                     lowest = (p.z, j);
                 }
-                push(&mut rows, &|row| {
-                    if p.z < 0.0 {
-                        for (k, x) in row.iter_mut().enumerate() {
-                            *x = lowest_moved[j * columns + k].z / FLOOR_SIGMA_M;
-                        }
-                    }
-                });
+                support.push(p);
+                row += 1;
             }
             let facet = match settings.rest {
                 Rest::Facet => lower_hull(&support, &Point2::from(com / mass)),
                 Rest::Lowest => None,
             };
-            push(&mut rows, &|row| {
-                for (k, x) in row.iter_mut().enumerate() {
-                    *x = match facet {
-                        Some(f) => f.derivative(
-                            count,
-                            |i| lowest_moved[i * columns + k],
-                            com_moved[k] / mass,
-                        ),
-                        None => lowest_moved[lowest.1 * columns + k].z,
-                    } / REST_SIGMA_M;
-                }
-            });
-        }
-        scratch.moved = moved;
-        let data = rows.len() / m;
-        let mut jac = DMatrix::zeros(data + m, m);
-        for r in 0..data {
-            for k in 0..m {
-                jac[(r, k)] = rows[r * m + k];
+            for (k, dc) in com_moved.iter().enumerate() {
+                let d = match facet {
+                    Some(f) => f.derivative(support.len(), |i| lowest_moved(i, k), dc / mass),
+                    None => lowest_moved(lowest.1, k).z,
+                };
+                jac[(row, k)] = d / REST_SIGMA_M;
             }
+            row += 1;
         }
+        debug_assert_eq!(row + m, rows, "the Jacobian has the residuals' rows");
         for k in 0..m {
-            jac[(data + k, k)] = 1.0 / prior_sigma(k, n, settings);
+            jac[(row + k, k)] = 1.0 / prior_sigma(k, n, settings);
         }
         jac
     }
@@ -1137,9 +1132,9 @@ impl BodyModel {
             let scratch = &mut *scratch.borrow_mut();
             self.residuals(&start.stepped(x), x, observed, settings, scratch)
         };
-        let jacobian = |x: &DVector<f64>, _: &DVector<f64>| {
+        let jacobian = |x: &DVector<f64>, r: &DVector<f64>| {
             let scratch = &mut *scratch.borrow_mut();
-            self.jacobian(&start.stepped(x), x, observed, settings, scratch)
+            self.jacobian(&start.stepped(x), x, observed, settings, scratch, r.len())
         };
         let (x, iterations) = minimise(start.params(), eval, jacobian, settings.iterations);
         let state = start.stepped(&x);
@@ -1685,15 +1680,15 @@ pub(crate) mod tests {
                         &mut model.scratch(),
                     )
                 };
+                let r0 = eval(&x);
                 let analytic = model.jacobian(
                     &start.stepped(&x),
                     &x,
                     &observed,
                     &settings,
                     &mut model.scratch(),
+                    r0.len(),
                 );
-                let r0 = eval(&x);
-                assert_eq!(analytic.shape(), (r0.len(), m));
                 let floor_active =
                     settings.floor && r0.iter().skip(r0.len() - m - 30).take(29).any(|&v| v < 0.0);
                 assert!(
