@@ -114,8 +114,6 @@ pub struct Tracker {
     classes: Vec<u8>,
     units_per_metre: f64,
     state: Option<BodyState>,
-    /// How the body of the last frame fitted rested (on a facet, or tipping).
-    rest: Rest,
     /// The image blur of the last frame fitted (a fresh start's first guess).
     blur_px2: [f64; 3],
     predicted: Vec<Option<Point2<f64>>>,
@@ -147,8 +145,8 @@ pub const LOOK_BACK_MARGIN: f64 = 0.02;
 
 /// How much better (in [`record_score`] units) an audit's fresh start must explain a
 /// frame to replace a good-looking track: the look-back's margin, for the same
-/// reason. On a helical trial at 30° an audit's fresh start took a raised head 5 cm
-/// off (score 0.0377 against the track's 0.0398) and kept it for 60 frames.
+/// reason. On a helical trial at 30° (seed 16) an audit's fresh start took a raised
+/// head 5 cm off (score 0.0377 against the track's 0.0398) and kept it for 60 frames.
 pub const AUDIT_MARGIN: f64 = LOOK_BACK_MARGIN;
 
 /// A fit of a body tipping over: only its lowest point on the floor.
@@ -343,7 +341,6 @@ impl Tracker {
             classes,
             units_per_metre: 1.0 / metres_per_unit,
             state: None,
-            rest: Rest::Facet,
             blur_px2: [0.0; 3],
             predicted: vec![None; n],
             previous: vec![None; n],
@@ -515,7 +512,6 @@ impl Tracker {
     fn fit_checked(
         &self,
         start: &BodyState,
-        start_rest: Rest,
         observed: &mut [Option<BandObservation>],
     ) -> Option<BodyFit> {
         let all = observed.to_vec();
@@ -529,23 +525,17 @@ impl Tracker {
                 if fit.rms_px <= TIPPING_TEST_RMS_PX {
                     return fit;
                 }
-                // Tipping from where the fit at rest put the body, and, where
-                // `start` (when following, the last frame's body) was tipping, from
-                // `start` too: a body already tipping there is pulled back onto a
-                // facet by the fit at rest, and from there the tipping fit can stop
-                // short of it, or reach its bands with the body a little off (the
-                // prior pulls towards the start).
-                let here = self.model.fit(&fit.state, observed, &TIPPING_FIT);
-                let tipping = match start_rest {
-                    Rest::Lowest => {
-                        let last = self.model.fit(start, observed, &TIPPING_FIT);
-                        if last.rms_px < here.rms_px {
-                            last
-                        } else {
-                            here
-                        }
-                    }
-                    Rest::Facet => here,
+                // Tipping from where the fit at rest put the body, and from `start`
+                // (when following, the last frame's body): a body already tipping
+                // there is pulled back onto a facet by the fit at rest, and from
+                // there the tipping fit can stop short of it, or reach its bands
+                // with the body a little off (the prior pulls towards the start).
+                let [here, last] =
+                    [&fit.state, start].map(|from| self.model.fit(from, observed, &TIPPING_FIT));
+                let tipping = if last.rms_px < here.rms_px {
+                    last
+                } else {
+                    here
                 };
                 if tipping_demanded(&fit, &tipping, observed) {
                     tipping
@@ -613,21 +603,20 @@ impl Tracker {
         frame: &Frame,
         start: &BodyState,
     ) -> Option<(BodyFit, Vec<Option<BandObservation>>)> {
-        self.follow_from(frame, start, self.rest, &self.predicted)
+        self.follow_from(frame, start, &self.predicted)
     }
 
     fn follow_from(
         &self,
         frame: &Frame,
         start: &BodyState,
-        start_rest: Rest,
         first_guess: &[Option<Point2<f64>>],
     ) -> Option<(BodyFit, Vec<Option<BandObservation>>)> {
         let n = self.model.band_s.len();
         let mut observed = self.measure(frame, first_guess);
         let enough = |o: &[Option<BandObservation>]| o.iter().flatten().count() >= MIN_BANDS.min(n);
         let mut fit = if enough(&observed) {
-            self.fit_checked(start, start_rest, &mut observed)
+            self.fit_checked(start, &mut observed)
         } else {
             None
         };
@@ -646,14 +635,9 @@ impl Tracker {
             self.claim_blobs(frame, &predicted, &mut again);
         }
         if enough(&again) {
-            let (from, from_rest) = fit
-                .as_ref()
-                .map_or((start, start_rest), |f| (&f.state, f.rest));
-            let from = from.clone();
+            let from = fit.as_ref().map_or(start, |f| &f.state).clone();
             let claimed = again.clone();
-            let mut second = self
-                .fit_checked(&from, from_rest, &mut again)
-                .map(|f| (f, again));
+            let mut second = self.fit_checked(&from, &mut again).map(|f| (f, again));
             // Bands found again that the body, bent as it was, cannot reach (a tip
             // that swung across, a stretch folded the wrong way): bend it into place
             // anew along all the bands found, as a fresh start does, and keep the
@@ -667,8 +651,7 @@ impl Tracker {
                     .fit_from_scratch_with(&claimed, Search::Quick, from.blur_px2)
                     .and_then(|seed| {
                         let mut o = claimed.clone();
-                        self.fit_checked(&seed.state, Rest::Facet, &mut o)
-                            .map(|f| (f, o))
+                        self.fit_checked(&seed.state, &mut o).map(|f| (f, o))
                     });
                 second = match (second, regrown) {
                     (Some(a), Some(b)) => Some(if score(&b) < score(&a) { b } else { a }),
@@ -876,7 +859,7 @@ impl Tracker {
             }
             let fresh = self
                 .start(frame, search)
-                .and_then(|s| self.follow_from(frame, &s, Rest::Facet, &self.predicted_bands(&s)));
+                .and_then(|s| self.follow_from(frame, &s, &self.predicted_bands(&s)));
             // A good-looking track (audited, not lost or doubtful) is kept against
             // a fresh start that explains the frame no better than by a margin.
             let margin = if bad { 0.0 } else { AUDIT_MARGIN };
@@ -900,7 +883,6 @@ impl Tracker {
         };
         let Some((fit, observed)) = tracked else {
             self.state = None;
-            self.rest = Rest::Facet;
             self.previous = vec![None; n];
             self.unseen.iter_mut().for_each(|u| *u += 1);
             lost.bands = vec![None; n];
@@ -933,7 +915,6 @@ impl Tracker {
         self.previous = fitted_px;
         self.blur_px2 = fit.state.blur_px2;
         self.state = Some(fit.state.clone());
-        self.rest = fit.rest;
         track
     }
 
@@ -1018,7 +999,7 @@ impl Tracker {
     pub fn revisit(&self, frame: &Frame, earlier: &FrameTrack) -> Option<FrameTrack> {
         let n = self.model.band_s.len();
         let state = self.state.as_ref()?;
-        let again = self.follow_from(frame, state, self.rest, &self.predicted_bands(state))?;
+        let again = self.follow_from(frame, state, &self.predicted_bands(state))?;
         if record_score(earlier).is_some_and(|b| score(&again) >= b) {
             return None;
         }
@@ -1301,7 +1282,6 @@ mod tests {
             classes: (0..n).map(|i| if i == 0 { 2 } else { 1 }).collect(),
             units_per_metre: 1.0,
             state: None,
-            rest: Rest::Facet,
             blur_px2: [0.0; 3],
             predicted: vec![None; n],
             previous: vec![None; n],
@@ -1353,9 +1333,7 @@ mod tests {
                 "tilt {tilt}: the body at rest reached every band"
             );
             let mut observed = all.clone();
-            let fit = tracker
-                .fit_checked(&truth, Rest::Lowest, &mut observed)
-                .expect("a fit");
+            let fit = tracker.fit_checked(&truth, &mut observed).expect("a fit");
             #[allow(clippy::print_stderr)]
             {
                 eprintln!(
@@ -1448,9 +1426,7 @@ mod tests {
                 from_rest.rms_px
             );
             let mut observed = all.clone();
-            let fit = tracker
-                .fit_checked(&truth, Rest::Lowest, &mut observed)
-                .expect("a fit");
+            let fit = tracker.fit_checked(&truth, &mut observed).expect("a fit");
             assert_eq!(fit.rest, Rest::Lowest, "tilt {tilt}");
             assert!(fit.rms_px < 0.05, "tilt {tilt}: rms {}", fit.rms_px);
             assert_eq!(observed, all, "tilt {tilt}: bands left out");
