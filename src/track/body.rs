@@ -1541,6 +1541,14 @@ pub(crate) mod tests {
         state
     }
 
+    /// The model at `tilt_deg`, its [`truth_state`] laid to rest, and that pose.
+    fn resting_truth(tilt_deg: f64) -> (BodyModel, BodyState, RobotPose) {
+        let model = model(tilt_deg);
+        let truth = resting_state(&model, &truth_state(&model));
+        let pose = truth.pose(model.geometry);
+        (model, truth, pose)
+    }
+
     /// `state` laid to rest on the floor: turned onto the facet of its skin's hull
     /// nearest its centre of mass (rule C), lowest skin point at z = 0.
     pub fn resting_state(model: &BodyModel, state: &BodyState) -> BodyState {
@@ -1638,9 +1646,7 @@ pub(crate) mod tests {
         // right Jacobian) and with the body pressed a little into the floor (the floor
         // constraints active).
         for tilt in [0.0, 30.0] {
-            let model = model(tilt);
-            let truth = resting_state(&model, &truth_state(&model));
-            let pose = truth.pose(model.geometry);
+            let (model, truth, pose) = resting_truth(tilt);
             let observed: Vec<Option<BandObservation>> = (0..13)
                 .map(|i| {
                     let a = model.appearance(&pose, i)?;
@@ -1720,9 +1726,7 @@ pub(crate) mod tests {
         // with no blur find the blur, and the body stays where it was.
         let blur = [1.0, 0.15, 0.2];
         for tilt in [0.0, 30.0] {
-            let model = model(tilt);
-            let truth = resting_state(&model, &truth_state(&model));
-            let pose = truth.pose(model.geometry);
+            let (model, truth, pose) = resting_truth(tilt);
             let observed: Vec<Option<BandObservation>> = (0..13)
                 .map(|i| {
                     model.appearance(&pose, i).map(|a| BandObservation {
