@@ -471,23 +471,16 @@ fn prior_sigma(k: usize, n: usize, settings: &FitSettings) -> f64 {
 }
 
 /// The Jacobian of `eval` at `x` (where it is `r`) by forward differences (the last
-/// six parameters, a rotation vector and the blur, get a larger step); `known` gives
-/// the columns that do not change with x (parameters that enter the residuals
-/// linearly), which are not differenced.
+/// six parameters, a rotation vector and the blur, get a larger step).
 fn numeric_jacobian(
     eval: &impl Fn(&DVector<f64>) -> DVector<f64>,
     x: &DVector<f64>,
     r: &DVector<f64>,
-    known: &[(usize, DVector<f64>)],
 ) -> DMatrix<f64> {
     let m = x.len();
     let mut jac = DMatrix::zeros(r.len(), m);
     let mut xk = x.clone();
     for k in 0..m {
-        if let Some((_, column)) = known.iter().find(|(j, _)| *j == k) {
-            jac.set_column(k, column);
-            continue;
-        }
         let h = if k + 6 < m { 1e-7 } else { 1e-6 };
         xk[k] = x[k] + h;
         let rk = eval(&xk);
@@ -1206,7 +1199,7 @@ impl BodyModel {
                 &minimise(
                     from.params(),
                     eval,
-                    |x, r| numeric_jacobian(&eval, x, r, &[]),
+                    |x, r| numeric_jacobian(&eval, x, r),
                     200,
                 )
                 .0,
