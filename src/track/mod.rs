@@ -860,8 +860,8 @@ impl Tracker {
             let fresh = self
                 .start(frame, search)
                 .and_then(|s| self.follow_from(frame, &s, &self.predicted_bands(&s)));
-            // A good-looking track (audited, not lost or doubtful) is kept against
-            // a fresh start that explains the frame no better than by a margin.
+            // A good-looking track (here for an audit, not bad) is kept against a
+            // fresh start that explains the frame no better than by a margin.
             let margin = if bad { 0.0 } else { AUDIT_MARGIN };
             match (tracked, fresh) {
                 (Some(a), Some(b)) => {
