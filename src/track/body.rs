@@ -31,6 +31,15 @@ pub const PIXEL_SIGMA: f64 = 0.5;
 pub const FLOOR_SIGMA_M: f64 = 0.0005;
 /// Tolerance of the lowest skin point's height (m).
 pub const REST_SIGMA_M: f64 = 0.001;
+/// Most a fitted section bends, φ (rad), held like the skin to the floor. Left free,
+/// a stretch with no band seen on it curled into coils of 10–300 rad that still met
+/// the bands seen, and made up to 55 contacts in a frame. The paper's sections bend
+/// by φ ∈ [0, π]; the bound is a full turn, not π: it rules out the coils and leaves
+/// shapes near π unbiased (the synthetic sidewinding's own last section reaches 3.17
+/// rad, and a real section can overshoot the model's π).
+pub const MAX_BEND_RAD: f64 = std::f64::consts::TAU;
+/// Tolerance of a bend beyond [`MAX_BEND_RAD`] (rad).
+const BEND_SIGMA_RAD: f64 = 0.01;
 /// Spacing of the floor-constraint samples along the body (m).
 const FLOOR_SAMPLE_M: f64 = 0.04;
 /// Prior scales: joints (m), position (m), rotation (rad).
@@ -903,6 +912,11 @@ impl BodyModel {
             };
             r.push(rest / REST_SIGMA_M);
         }
+        let actuator = self.geometry.actuator_radius;
+        for joints in &state.joints {
+            let (phi, _) = joints.bend(actuator);
+            r.push((phi - MAX_BEND_RAD).max(0.0) / BEND_SIGMA_RAD);
+        }
         let n = state.joints.len();
         for (k, x) in step.iter().enumerate() {
             r.push(x / prior_sigma(k, n, settings));
@@ -1102,6 +1116,19 @@ impl BodyModel {
                     None => lowest_moved(lowest.1, k).z,
                 };
                 jac[(row, k)] = d / REST_SIGMA_M;
+            }
+            row += 1;
+        }
+        // φ = |(u, v)|, u = −l1/ρ, v = −(l1 + 2·l2)/(√3·ρ): beyond its bound, its
+        // gradient (u·∂u + v·∂v)/φ.
+        let actuator = self.geometry.actuator_radius;
+        for (k, joints) in state.joints.iter().enumerate() {
+            let (u, v) = joints.curvature(actuator);
+            let phi = u.hypot(v);
+            if phi > MAX_BEND_RAD {
+                let s3 = 3f64.sqrt() * actuator;
+                jac[(row, 2 * k)] = (-u / actuator - v / s3) / phi / BEND_SIGMA_RAD;
+                jac[(row, 2 * k + 1)] = (-2.0 * v / s3) / phi / BEND_SIGMA_RAD;
             }
             row += 1;
         }
@@ -1633,6 +1660,43 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_section_with_no_band_seen_is_not_fitted_coiled() {
+        // The last section's bands unseen, the fit started with that section coiled
+        // one and a half turns: nothing seen holds it, and the prior is weak, so
+        // only the bend's bound uncoils it (measured: without it the coil stays, at
+        // 0 px). Uncoiled to the bound, the loop's weight moves the support a little.
+        let (model, truth, pose) = resting_truth(30.0);
+        let observed: Vec<Option<BandObservation>> = (0..13)
+            .map(|i| {
+                let a = model.appearance(&pose, i)?;
+                Some(BandObservation {
+                    centre: a.centre,
+                    cov: Some(a.cov),
+                })
+                .filter(|_| i < 10)
+            })
+            .collect();
+        let mut start = truth.clone();
+        start.joints[3] = SectionJoints::from_bend(3.0 * std::f64::consts::PI, 0.4, 0.013);
+        let settings = FitSettings {
+            iterations: 50,
+            ..FitSettings::default()
+        };
+        let fit = model.fit(&start, &observed, &settings);
+        let actuator = model.geometry.actuator_radius;
+        let (phi, _) = fit.state.joints[3].bend(actuator);
+        assert!(
+            phi <= MAX_BEND_RAD + 0.05,
+            "the last section bent by {phi} rad"
+        );
+        assert!(
+            fit.rms_px < 0.25,
+            "the bands seen missed: {} px",
+            fit.rms_px
+        );
+    }
+
+    #[test]
     fn the_jacobian_is_the_residuals_derivatives() {
         // The Jacobian in closed form against central differences of the residuals
         // themselves, for each kind of fit, away from x = 0 (the rotation vector's
@@ -1653,6 +1717,8 @@ pub(crate) mod tests {
                 .collect();
             let mut start = truth.clone();
             start.position.z -= 0.004;
+            // The last section bent beyond its bound (that constraint active too).
+            start.joints[3] = SectionJoints::from_bend(MAX_BEND_RAD + 0.3, -1.2, 0.013);
             let m = start.params();
             let mut x = DVector::zeros(m);
             for k in 0..m {
@@ -1688,8 +1754,13 @@ pub(crate) mod tests {
                     &mut model.scratch(),
                     r0.len(),
                 );
-                let floor_active =
-                    settings.floor && r0.iter().skip(r0.len() - m - 30).take(29).any(|&v| v < 0.0);
+                let floor_active = settings.floor
+                    && r0
+                        .iter()
+                        .skip(r0.len() - m - 4 - 30)
+                        .take(29)
+                        .any(|&v| v < 0.0);
+                assert!(r0[r0.len() - m - 1] > 0.0, "the bend's bound not active");
                 assert!(
                     !settings.floor || floor_active,
                     "no floor constraint active"
