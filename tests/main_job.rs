@@ -65,6 +65,10 @@ fn the_main_job_writes_the_whole_report() -> TestResult {
     assert!(summary["tracking"]["mapping"]
         .as_str()
         .is_some_and(|m| m.contains("not through the z = 0 homography")));
+    // One contact count only (helical rolling's two): no runner-up, no tie.
+    assert_eq!(summary["contacts"]["observed_histogram"]["2"], 180);
+    assert!(summary["contacts"]["observed_mode_margin"].is_null());
+    assert_eq!(summary["contacts"]["observed_mode_near_tie"], false);
     let tracks = std::fs::read_to_string(out.join("tracks.csv"))?;
     assert!(tracks.starts_with("frame,time_s,marker,u_px,v_px,x,y,status\n"));
     let body = std::fs::read_to_string(out.join("body.csv"))?;
@@ -114,6 +118,23 @@ fn without_freq_the_gait_frequency_is_estimated_from_the_motion() -> TestResult 
         "{}",
         summary["velocity"]
     );
+    // The contact mode's lead over the next count, as its histogram has it, and the
+    // near tie flagged by it (this gait's truth itself is 90 frames against 84).
+    let contacts = &summary["contacts"];
+    let mut frames: Vec<u64> = contacts["observed_histogram"]
+        .as_object()
+        .expect("a histogram")
+        .values()
+        .filter_map(|v| v.as_u64())
+        .collect();
+    frames.sort_unstable_by(|a, b| b.cmp(a));
+    let total: u64 = frames.iter().sum();
+    let margin = (frames[0] - frames[1]) as f64 / total as f64;
+    let reported = contacts["observed_mode_margin"].as_f64().expect("a margin");
+    assert!((reported - margin).abs() < 1e-12, "{reported} vs {margin}");
+    assert_eq!(contacts["observed_mode_near_tie"], margin < 0.1);
+    let md = std::fs::read_to_string(tmp.path().join("report").join("summary.md"))?;
+    assert_eq!(md.contains("is a near tie"), margin < 0.1, "{md}");
     // Helical rolling's shape on the floor hardly changes over its cycle: no period
     // is claimed, the user is told to give --freq, and no velocity is made up.
     let out = tmp.path().join("helical");

@@ -370,6 +370,19 @@ pub fn mode(counts: &[usize]) -> Option<usize> {
         .map(|(&k, _)| k)
 }
 
+/// The runner-up to [`mode`]: the next most frequent count and by how many fewer
+/// than the mode's they are, as a share of all `counts`; `None` with fewer than two
+/// distinct counts.
+pub fn runner_up(counts: &[usize]) -> Option<(usize, f64)> {
+    let top = mode(counts)?;
+    let hist = histogram(counts);
+    let (&second, &n) = hist
+        .iter()
+        .filter(|(&k, _)| k != top)
+        .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))?;
+    Some((second, (hist[&top] - n) as f64 / counts.len() as f64))
+}
+
 /// Histogram of counts, keyed by count.
 pub fn histogram(counts: &[usize]) -> std::collections::BTreeMap<usize, usize> {
     let mut hist = std::collections::BTreeMap::new();
@@ -383,6 +396,24 @@ pub fn histogram(counts: &[usize]) -> std::collections::BTreeMap<usize, usize> {
 mod tests {
     use super::*;
     use crate::model::kinematics::{RobotGeometry, SectionJoints};
+
+    #[test]
+    fn the_runner_up_and_its_margin() {
+        // 86 of one, 88 of two, 6 of three: two leads one by 2 of 180 frames.
+        let counts: Vec<usize> = [(1, 86), (2, 88), (3, 6)]
+            .iter()
+            .flat_map(|&(c, n)| std::iter::repeat_n(c, n))
+            .collect();
+        assert_eq!(mode(&counts), Some(2));
+        let (second, margin) = runner_up(&counts).expect("a runner-up");
+        assert_eq!(second, 1);
+        assert!((margin - 2.0 / 180.0).abs() < 1e-12, "{margin}");
+        // A tie goes to the smaller count, as the mode does; its margin is zero.
+        assert_eq!(runner_up(&[1, 2, 2, 1]), Some((2, 0.0)));
+        assert_eq!(mode(&[1, 2, 2, 1]), Some(1));
+        assert_eq!(runner_up(&[2, 2, 2]), None);
+        assert_eq!(runner_up(&[]), None);
+    }
 
     #[test]
     fn runs_are_counted() {

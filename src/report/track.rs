@@ -42,6 +42,12 @@ pub const TRACK_FILES: [&str; 12] = [
 /// How the bands are placed on the floor, for the summary.
 pub const MAPPING: &str = "each band's centre mapped through the calibrated camera onto the horizontal plane at the height of its neutral axis, that height from the robot's kinematic model fitted to all bands in the frame (at rest on the floor on the facet of its lower convex hull under its centre of mass, or tipping over on its lowest point where the bands demand it (F test), see tracking.tipping_frames; band centres corrected for the visible half of the tube); not through the z = 0 homography";
 
+/// An observed contact mode leading the next count by less than this share of the
+/// frames is reported as a near tie. Per-frame counts disagree with the truth in 9–34 %
+/// of the frames of the synthetic sidewinding trials (README): a lead of under a tenth
+/// of the frames is within what those errors can turn.
+pub const NEAR_TIE_SHARE: f64 = 0.1;
+
 /// How contacts are observed, for the summary.
 pub const CONTACT_METHOD: &str = "per frame, the robot's kinematic model (robot.toml) fitted to the bands seen through the calibrated camera, at rest on the floor (or tipping over on its lowest point): a body stretch is in contact where its lowest skin point is within 5 mm of the floor (the gait model's rule, MATH.md §7, sampled every 1 mm); stretches are counted as separate runs";
 
@@ -208,6 +214,12 @@ pub struct ContactsSummary {
     pub tolerance_mm: f64,
     /// Most frequent observed count.
     pub observed_mode: Option<usize>,
+    /// How many more frames have the observed mode than the next most frequent
+    /// count, as a share of the frames counted (`None` with one count only).
+    pub observed_mode_margin: Option<f64>,
+    /// Whether that margin is below [`NEAR_TIE_SHARE`]: a mode that miscounted frames
+    /// can turn.
+    pub observed_mode_near_tie: bool,
     /// Most frequent count the gait model predicts.
     pub predicted_mode: Option<usize>,
     /// Frames per observed count.
@@ -319,6 +331,8 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
             method: CONTACT_METHOD,
             tolerance_mm: track::CONTACT_TOLERANCE_M * 1e3,
             observed_mode: predict::mode(&counts),
+            observed_mode_margin: predict::runner_up(&counts).map(|(_, m)| m),
+            observed_mode_near_tie: predict::runner_up(&counts).is_some_and(|(_, m)| m < NEAR_TIE_SHARE),
             predicted_mode: context.prediction.and_then(predict::mode),
             observed_histogram: string_keys(predict::histogram(&counts)),
             predicted_histogram: context
@@ -502,6 +516,12 @@ pub fn markdown(s: &Summary) -> String {
         mode(s.contacts.observed_mode),
         mode(s.contacts.predicted_mode)
     ));
+    if s.contacts.observed_mode_near_tie {
+        if let Some(line) = near_tie_line(&s.contacts) {
+            md.push_str(&line);
+            md.push_str("\n\n");
+        }
+    }
     if let Some(a) = s.contacts.agreement {
         md.push_str(&format!(
             "Observed equals predicted (at the frame's gait phase) in {:.1} % of tracked frames.\n\n",
@@ -517,6 +537,25 @@ pub fn markdown(s: &Summary) -> String {
         md.push('\n');
     }
     md
+}
+
+/// The warning under the contact table for an observed mode that is a near tie.
+fn near_tie_line(c: &ContactsSummary) -> Option<String> {
+    let mode = c.observed_mode?;
+    let count = |k: usize| c.observed_histogram.get(&k.to_string()).copied();
+    let (second, n2) = c
+        .observed_histogram
+        .iter()
+        .filter_map(|(k, &n)| Some((k.parse::<usize>().ok()?, n)))
+        .filter(|&(k, _)| k != mode)
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
+    let total: usize = c.observed_histogram.values().sum();
+    Some(format!(
+        "The observed mode is a near tie: {} frames of {mode} contacts against {n2} of {second}, a lead of {:.1} % of the {total} frames counted (under {:.0} %: miscounted frames can turn it). Compare the histograms, not the modes alone.",
+        count(mode)?,
+        100.0 * c.observed_mode_margin?,
+        100.0 * NEAR_TIE_SHARE
+    ))
 }
 
 fn capitalise(s: &str) -> String {
@@ -554,8 +593,13 @@ pub fn stdout_table(s: &Summary) -> String {
         )),
     }
     let mode = |m: Option<usize>| m.map_or("–".into(), |m| m.to_string());
+    let tie = if s.contacts.observed_mode_near_tie {
+        " (a near tie, see summary.md)"
+    } else {
+        ""
+    };
     out.push_str(&format!(
-        "contacts: observed mode {}, predicted mode {}; calibration {:.3} px; {} of {} frames tracked\n",
+        "contacts: observed mode {}{tie}, predicted mode {}; calibration {:.3} px; {} of {} frames tracked\n",
         mode(s.contacts.observed_mode),
         mode(s.contacts.predicted_mode),
         s.calibration.reprojection_rms_px,
@@ -1061,4 +1105,44 @@ pub fn snapshot_png(
 ) -> Result<()> {
     let img = Drawer::new(calibration).draw(frame, track, path)?;
     super::calibration::encode_png(path, &img)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn contacts(histogram: &[(usize, usize)]) -> ContactsSummary {
+        let counts: Vec<usize> = histogram
+            .iter()
+            .flat_map(|&(c, n)| std::iter::repeat_n(c, n))
+            .collect();
+        let runner_up = predict::runner_up(&counts);
+        ContactsSummary {
+            method: CONTACT_METHOD,
+            tolerance_mm: 5.0,
+            observed_mode: predict::mode(&counts),
+            observed_mode_margin: runner_up.map(|(_, m)| m),
+            observed_mode_near_tie: runner_up.is_some_and(|(_, m)| m < NEAR_TIE_SHARE),
+            predicted_mode: None,
+            observed_histogram: string_keys(predict::histogram(&counts)),
+            predicted_histogram: None,
+            agreement: None,
+        }
+    }
+
+    #[test]
+    fn a_near_tie_of_the_observed_mode_is_said() {
+        let tie = contacts(&[(1, 86), (2, 88), (3, 6)]);
+        assert!(tie.observed_mode_near_tie);
+        let line = near_tie_line(&tie).expect("a line");
+        assert!(
+            line.contains("88 frames of 2 contacts against 86 of 1")
+                && line.contains("1.1 % of the 180 frames"),
+            "{line}"
+        );
+        // A lead of 20 of 100 frames is not a tie; one count alone has no runner-up.
+        assert!(!contacts(&[(1, 40), (2, 60)]).observed_mode_near_tie);
+        let one = contacts(&[(2, 50)]);
+        assert!(!one.observed_mode_near_tie && one.observed_mode_margin.is_none());
+    }
 }
