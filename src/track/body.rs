@@ -506,6 +506,15 @@ fn numeric_jacobian(
     jac
 }
 
+/// Trial steps per Levenberg–Marquardt iteration before it gives up. The damping
+/// grows fourfold with each rejected step: sixteen raise it about 10⁹-fold (from its
+/// start of 1e-3 to about 1e6, where the step is a millionth of the Gauss–Newton
+/// one). Six, a thousandfold, gave up on bodies started tipping off their facet,
+/// whose larger steps change the facet under the centre of mass: on the synthetic
+/// trials a fit at rest started from such a frame's truth stayed there, at up to 7
+/// times the cost it then reaches.
+const MAX_TRIAL_STEPS: usize = 16;
+
 /// Levenberg–Marquardt on `eval` from x = 0, with the Jacobian `jacobian(x, r)` at
 /// every accepted step (`r = eval(x)`); the solution and the iterations used. It stops
 /// when a step gains less than [`NEGLIGIBLE_GAIN`] of the cost, when no damping
@@ -528,7 +537,7 @@ fn minimise(
         let a = &jt * &jac;
         let g = &jt * &r;
         let mut step = None;
-        for _ in 0..6 {
+        for _ in 0..MAX_TRIAL_STEPS {
             let mut damped = a.clone();
             for k in 0..m {
                 damped[(k, k)] += lambda * a[(k, k)].max(1e-9);
@@ -1657,6 +1666,26 @@ pub(crate) mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn levenberg_marquardt_damps_until_a_step_lowers_the_cost() {
+        // A residual falling as x grows, but with a kink just ahead: past x = 1e-3 it
+        // rises steeply, as a fit's cost does when a step moves the body onto another
+        // facet. The Gauss–Newton step (x = 1) and any damped by up to about 900 land
+        // past the kink; only the steps damped more lower the cost.
+        let kink = 1e-3;
+        let eval = |x: &DVector<f64>| {
+            let t = x[0];
+            DVector::from_element(1, 1.0 - t + 1e4 * (t - kink).max(0.0))
+        };
+        let jacobian = |x: &DVector<f64>, _: &DVector<f64>| {
+            let slope = if x[0] > kink { 1e4 - 1.0 } else { -1.0 };
+            DMatrix::from_element(1, 1, slope)
+        };
+        let (x, _) = minimise(1, eval, jacobian, 5);
+        assert!(x[0] > 0.0 && x[0] <= kink * 1.001, "x = {}", x[0]);
+        assert!(eval(&x)[0] < 1.0, "no step taken");
     }
 
     #[test]
