@@ -103,6 +103,9 @@ pub struct VelocityPart {
 pub struct ContactsPart {
     /// Observed mode.
     pub observed_mode: Option<usize>,
+    /// Whether the observed mode is a near tie (absent in reports made before it).
+    #[serde(default)]
+    pub observed_mode_near_tie: bool,
     /// Predicted mode.
     pub predicted_mode: Option<usize>,
     /// Share of frames whose observed count equals the prediction at their phase.
@@ -165,6 +168,8 @@ pub struct Row {
     pub freq_hz: Option<f64>,
     /// Mode of the observed modes.
     pub observed_mode: Option<usize>,
+    /// How many of the row's trials have an observed mode that is a near tie.
+    pub near_ties: usize,
     /// Mode of the predicted modes.
     pub predicted_mode: Option<usize>,
 }
@@ -248,6 +253,10 @@ pub fn build(summaries: &[(PathBuf, TrialSummary)], by: GroupBy) -> Result<Table
                 speed: mean_std(&speed),
                 freq_hz: (!freqs.is_empty()).then(|| mean_std(&freqs).0),
                 observed_mode: predict::mode(&observed),
+                near_ties: trials
+                    .iter()
+                    .filter(|t| t.contacts.observed_mode_near_tie)
+                    .count(),
                 predicted_mode: predict::mode(&predicted),
             }
         })
@@ -318,13 +327,20 @@ pub fn render(table: &Table, format: Format) -> String {
                     cells.push(r.freq_hz.map_or("–".into(), |f| format!("{f:.2}")));
                 }
                 cells.push(format!(
-                    "{} / {}",
+                    "{}{} / {}",
                     opt(r.observed_mode),
+                    if r.near_ties > 0 { "†" } else { "" },
                     opt(r.predicted_mode)
                 ));
                 out.push_str(&format!("| {} |\n", cells.join(" | ")));
             }
             out.push_str("\nMean ± standard deviation over the trials of each row (n trials); a trial's velocity is its centroid's mean over whole gait cycles.\n");
+            let ties: usize = table.rows.iter().map(|r| r.near_ties).sum();
+            if ties > 0 {
+                out.push_str(&format!(
+                    "\n† The row's observed contact mode comes from trials of which some ({ties} in all) have an observed mode that is a near tie (their summary.md says so).\n"
+                ));
+            }
         }
         Format::Latex => {
             let keys = table.key_names.len();
@@ -387,6 +403,7 @@ pub fn render(table: &Table, format: Format) -> String {
                 "freq_hz".into(),
                 "observed_mode".into(),
                 "predicted_mode".into(),
+                "near_tie_trials".into(),
             ]);
             let mut w = csv::Writer::from_writer(Vec::new());
             let _ = w.write_record(&header);
@@ -411,6 +428,7 @@ pub fn render(table: &Table, format: Format) -> String {
                     r.freq_hz.map_or(String::new(), |f| format!("{f:.6}")),
                     r.observed_mode.map_or(String::new(), |m| m.to_string()),
                     r.predicted_mode.map_or(String::new(), |m| m.to_string()),
+                    r.near_ties.to_string(),
                 ]);
                 let _ = w.write_record(&cells);
             }
@@ -579,6 +597,7 @@ mod tests {
             velocity: Some(VelocityPart { vx, vy }),
             contacts: ContactsPart {
                 observed_mode: Some(mode),
+                observed_mode_near_tie: gait == "sidewinding" && vx > 12.0,
                 predicted_mode: Some(2),
                 agreement: Some(0.5),
             },
@@ -620,6 +639,9 @@ mod tests {
         assert_eq!(t.rows[0].vx.1, None, "one trial: no spread");
         let md = render(&t, Format::Markdown);
         assert!(md.contains("| sidewinding | 12.00 ± 2.83 |"), "{md}");
+        // Trial b's mode is a near tie: its row's mode is marked, and said why.
+        assert_eq!((side.near_ties, t.rows[0].near_ties), (1, 0));
+        assert!(md.contains("| 2† / 2 |") && md.contains("1 in all"), "{md}");
         let tex = render(&t, Format::Latex);
         assert!(
             tex.contains("\\toprule") && tex.contains("\\bottomrule"),
@@ -629,6 +651,10 @@ mod tests {
         let csv = render(&t, Format::Csv);
         assert!(!csv.contains('±'));
         assert!(csv.starts_with("gait,vx_cm_s,vx_std_cm_s,"), "{csv}");
+        assert!(csv
+            .lines()
+            .next()
+            .is_some_and(|h| h.ends_with(",near_tie_trials")));
         let sweep = build(&s, GroupBy::GaitPressureFreq)?;
         assert_eq!(sweep.rows.len(), 2);
         assert_eq!(sweep.rows[1].key, vec!["sidewinding", "3", "1"]);
