@@ -51,6 +51,19 @@ pub fn render(chart: &impl Chart, dir: &Path, stem: &str, size: (u32, u32)) -> R
     write_atomic(&svg_path, |w| w.write_all(svg.as_bytes()))
 }
 
+/// A polyline through `points` as separate two-point segments. Drawn as one thick
+/// line, plotters' bitmap backend mitres its joins, and where a path turns back on
+/// itself (a centroid jumping back a few centimetres for a frame) the mitre shoots
+/// a spike across the whole chart; segments have no joins.
+pub fn segments<Coord: Clone + 'static>(
+    points: &[Coord],
+    style: ShapeStyle,
+) -> impl Iterator<Item = PathElement<Coord>> + '_ {
+    points
+        .windows(2)
+        .map(move |w| PathElement::new(vec![w[0].clone(), w[1].clone()], style))
+}
+
 /// The corner of a chart's plotting area (`x`, `y`: its data ranges; `area_px`: its
 /// size in pixels) where a legend of `lines` entries, the longest `chars` characters,
 /// covers the fewest of `points` (data coordinates): upper right, upper left, lower
@@ -289,6 +302,48 @@ impl Chart for ShapesChart<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Red pixels of a 200 × 200 bitmap with `draw` drawn on it.
+    fn red_pixels<F>(draw: F) -> Vec<(usize, usize)>
+    where
+        F: for<'a, 'b> Fn(
+            &'b DrawingArea<BitMapBackend<'a>, Shift>,
+        ) -> DrawResult<BitMapBackend<'a>>,
+    {
+        let mut buffer = vec![255u8; 200 * 200 * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut buffer, (200, 200)).into_drawing_area();
+            draw(&root).expect("drawn");
+            root.present().expect("presented");
+        }
+        buffer
+            .chunks(3)
+            .enumerate()
+            .filter(|(_, p)| p[0] > 150 && p[1] < 100 && p[2] < 100)
+            .map(|(i, _)| (i % 200, i / 200))
+            .collect()
+    }
+
+    #[test]
+    fn a_path_that_turns_back_is_drawn_without_a_spike() {
+        // Out along a line and straight back over it, thick: every red pixel lies
+        // within a few pixels of the path (x 50–100, y about 100).
+        let path = vec![(50, 100), (100, 101), (60, 100), (90, 99)];
+        let style = RED.stroke_width(2);
+        let near = |(x, y): (usize, usize)| (46..=104).contains(&x) && (95..=106).contains(&y);
+        // (Drawn as one polyline, the same path put 108 pixels off it, measured with
+        // plotters 0.3.7: the spike this guards against.)
+        let split = red_pixels(|root| {
+            for segment in segments(&path, style) {
+                root.draw(&segment)?;
+            }
+            Ok(())
+        });
+        assert!(
+            !split.is_empty() && split.iter().all(|&p| near(p)),
+            "{split:?}"
+        );
+    }
 
     #[test]
     fn a_legend_goes_to_the_corner_the_data_leave_free() {

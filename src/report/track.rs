@@ -13,7 +13,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::calibration::{cv, outlined_text, pt};
-use super::plots::{legend_corner, render, Chart, DrawResult};
+use super::plots::{legend_corner, render, segments, Chart, DrawResult};
 use super::{commit_temporary, temporary_path, write_atomic};
 use crate::calibration::{homography, layout_corners, FloorCalibration};
 use crate::config::{FloorLayout, RobotSpec};
@@ -701,8 +701,7 @@ impl Chart for TrajectoryChart<'_> {
             });
         let body_colour = RGBColor(160, 160, 160);
         for (k, b) in bodies.iter().enumerate() {
-            let series =
-                chart.draw_series(LineSeries::new(b.clone(), body_colour.stroke_width(2)))?;
+            let series = chart.draw_series(segments(b, body_colour.stroke_width(2)))?;
             if k == 0 {
                 series.label("bands, once a second").legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 16, y)], body_colour.stroke_width(2))
@@ -711,7 +710,7 @@ impl Chart for TrajectoryChart<'_> {
         }
         let path_colour = RGBColor(214, 39, 40);
         chart
-            .draw_series(LineSeries::new(path.clone(), path_colour.stroke_width(2)))?
+            .draw_series(segments(&path, path_colour.stroke_width(2)))?
             .label("centroid")
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 16, y)], path_colour.stroke_width(2))
