@@ -214,8 +214,10 @@ pub struct ContactsSummary {
     pub tolerance_mm: f64,
     /// Most frequent observed count.
     pub observed_mode: Option<usize>,
-    /// How many more frames have the observed mode than the next most frequent
-    /// count, as a share of the frames counted (`None` with one count only).
+    /// The next most frequent observed count (`None` with one count only).
+    pub observed_runner_up: Option<usize>,
+    /// How many more frames have the observed mode than the runner-up, as a share
+    /// of the frames counted (`None` with one count only).
     pub observed_mode_margin: Option<f64>,
     /// Whether that margin is below [`NEAR_TIE_SHARE`]: a mode that miscounted frames
     /// can turn.
@@ -229,6 +231,25 @@ pub struct ContactsSummary {
     /// Share of tracked frames whose observed count equals the prediction at their
     /// gait phase (needs the gait and its frequency).
     pub agreement: Option<f64>,
+}
+
+impl ContactsSummary {
+    /// The observed counts' part, with nothing predicted.
+    fn observed(counts: &[usize]) -> ContactsSummary {
+        let runner_up = predict::runner_up(counts);
+        ContactsSummary {
+            method: CONTACT_METHOD,
+            tolerance_mm: track::CONTACT_TOLERANCE_M * 1e3,
+            observed_mode: predict::mode(counts),
+            observed_runner_up: runner_up.map(|(k, _)| k),
+            observed_mode_margin: runner_up.map(|(_, m)| m),
+            observed_mode_near_tie: runner_up.is_some_and(|(_, m)| m < NEAR_TIE_SHARE),
+            predicted_mode: None,
+            observed_histogram: string_keys(predict::histogram(counts)),
+            predicted_histogram: None,
+            agreement: None,
+        }
+    }
 }
 
 fn string_keys(h: BTreeMap<usize, usize>) -> BTreeMap<String, usize> {
@@ -328,17 +349,12 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
         }),
         displacement: trial.displacement.map(|[dx, dy]| DisplacementSummary { dx, dy }),
         contacts: ContactsSummary {
-            method: CONTACT_METHOD,
-            tolerance_mm: track::CONTACT_TOLERANCE_M * 1e3,
-            observed_mode: predict::mode(&counts),
-            observed_mode_margin: predict::runner_up(&counts).map(|(_, m)| m),
-            observed_mode_near_tie: predict::runner_up(&counts).is_some_and(|(_, m)| m < NEAR_TIE_SHARE),
             predicted_mode: context.prediction.and_then(predict::mode),
-            observed_histogram: string_keys(predict::histogram(&counts)),
             predicted_histogram: context
                 .prediction
                 .map(|p| string_keys(predict::histogram(p))),
             agreement,
+            ..ContactsSummary::observed(&counts)
         },
         trial: context.trial.cloned(),
         partial: trial.partial,
@@ -541,18 +557,13 @@ pub fn markdown(s: &Summary) -> String {
 
 /// The warning under the contact table for an observed mode that is a near tie.
 fn near_tie_line(c: &ContactsSummary) -> Option<String> {
-    let mode = c.observed_mode?;
+    let (mode, second) = (c.observed_mode?, c.observed_runner_up?);
     let count = |k: usize| c.observed_histogram.get(&k.to_string()).copied();
-    let (second, n2) = c
-        .observed_histogram
-        .iter()
-        .filter_map(|(k, &n)| Some((k.parse::<usize>().ok()?, n)))
-        .filter(|&(k, _)| k != mode)
-        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
     let total: usize = c.observed_histogram.values().sum();
     Some(format!(
-        "The observed mode is a near tie: {} frames of {mode} contacts against {n2} of {second}, a lead of {:.1} % of the {total} frames counted (under {:.0} %: miscounted frames can turn it). Compare the histograms, not the modes alone.",
+        "The observed mode is a near tie: {} frames of {mode} contacts against {} of {second}, a lead of {:.1} % of the {total} frames counted (under {:.0} %: miscounted frames can turn it). Compare the histograms, not the modes alone.",
         count(mode)?,
+        count(second)?,
         100.0 * c.observed_mode_margin?,
         100.0 * NEAR_TIE_SHARE
     ))
@@ -1115,18 +1126,7 @@ mod tests {
             .iter()
             .flat_map(|&(c, n)| std::iter::repeat_n(c, n))
             .collect();
-        let runner_up = predict::runner_up(&counts);
-        ContactsSummary {
-            method: CONTACT_METHOD,
-            tolerance_mm: 5.0,
-            observed_mode: predict::mode(&counts),
-            observed_mode_margin: runner_up.map(|(_, m)| m),
-            observed_mode_near_tie: runner_up.is_some_and(|(_, m)| m < NEAR_TIE_SHARE),
-            predicted_mode: None,
-            observed_histogram: string_keys(predict::histogram(&counts)),
-            predicted_histogram: None,
-            agreement: None,
-        }
+        ContactsSummary::observed(&counts)
     }
 
     #[test]

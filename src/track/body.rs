@@ -923,8 +923,8 @@ impl BodyModel {
         }
         let actuator = self.geometry.actuator_radius;
         for joints in &state.joints {
-            let (phi, _) = joints.bend(actuator);
-            r.push((phi - MAX_BEND_RAD).max(0.0) / BEND_SIGMA_RAD);
+            let (u, v) = joints.curvature(actuator);
+            r.push((u.hypot(v) - MAX_BEND_RAD).max(0.0) / BEND_SIGMA_RAD);
         }
         let n = state.joints.len();
         for (k, x) in step.iter().enumerate() {
@@ -1786,7 +1786,7 @@ pub(crate) mod tests {
                 let floor_active = settings.floor
                     && r0
                         .iter()
-                        .skip(r0.len() - m - 4 - 30)
+                        .skip(r0.len() - m - start.joints.len() - 30)
                         .take(29)
                         .any(|&v| v < 0.0);
                 assert!(r0[r0.len() - m - 1] > 0.0, "the bend's bound not active");
