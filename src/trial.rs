@@ -87,6 +87,13 @@ pub struct Trial {
 /// Window of the Savitzky–Golay velocity filter (s).
 pub const VELOCITY_WINDOW_S: f64 = 0.5;
 
+/// How far (as a share of the body's length) a doubtful frame's centroid may lie off
+/// the path of the frames fitted well around it before the cycle velocity takes the
+/// path's instead ([`motion::trusted_path`]): 2 %, 2.2 cm on the paper's robot. On the
+/// sidewinding sample, doubtful frames fitted right lie up to about 1 cm off it, and
+/// frames fitted wrong 3 to 17 cm.
+pub const MISFIT_SHARE: f64 = 0.02;
+
 /// The fewest frames the main job analyses: the smoothed velocity needs three.
 pub const MIN_FRAMES: usize = 3;
 
@@ -369,9 +376,18 @@ pub fn run(
     };
     let tracked_frames: Vec<bool> = centroids.iter().map(Option::is_some).collect();
     let covered = motion::covered_frames(&tracked_frames, crate::track::MAX_BRIDGE_FRAMES);
+    // Frames fitted well (not doubtful, at most two bands unseen), as the tracker
+    // judges a track it need not start over.
+    let trusted: Vec<bool> = frames.iter().map(Tracker::trusted).collect();
+    // The cycle velocity hangs on the centroid at the cycles' ends: there, a doubtful
+    // frame's centroid far off the path the frames fitted well around it trace is
+    // taken from them ([`motion::trusted_path`]).
+    let body_length = robot.geometry().total_length() / metres;
+    let period = frequency.map(|(f, _)| (fps / f).round() as usize);
+    let path = motion::trusted_path(&filled, &trusted, period, MISFIT_SHARE * body_length);
     let mut whole_cycles = 0;
     let velocity = frequency.and_then(|(f, _)| {
-        let (v, std, cycles, whole) = motion::cycle_velocity_covered(&filled, &covered, fps, f)?;
+        let (v, std, cycles, whole) = motion::cycle_velocity_covered(&path, &covered, fps, f)?;
         whole_cycles = whole;
         Some(CycleVelocity {
             vx: v.x,

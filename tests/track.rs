@@ -317,3 +317,61 @@ fn fresh_trials_match_their_truth() -> TestResult {
     assert!(failed.is_empty(), "velocity outside the bound: {failed:?}");
     Ok(())
 }
+
+/// The sidewinding sample started at 0.5 s, 1.5 s and 2.53 s, where frames fitted
+/// wrong (the centroid 4 to 17 cm off) fall on the gait cycles' ends: the cycle
+/// velocity within the bound (1 % of the speed) of the truth's over the same
+/// cycles (the true centroid, the mean of the bands, a whole number of cycles apart
+/// from the first frame analysed). Taking those frames' centroids as they were put
+/// the velocity 1.3 to 1.8 cm/s off.
+#[test]
+fn the_cycle_velocity_does_not_hang_on_the_frames_at_the_cycles_ends() -> TestResult {
+    let dir = repo_path("samples/sidewinding");
+    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
+    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+    // The true centroid per frame.
+    let mut sums: HashMap<u64, (f64, f64, f64)> = HashMap::new();
+    let mut reader = csv::Reader::from_path(dir.join("truth.csv"))?;
+    for record in reader.records() {
+        let r = record?;
+        let e = sums.entry(r[0].parse()?).or_default();
+        e.0 += r[3].parse::<f64>()?;
+        e.1 += r[4].parse::<f64>()?;
+        e.2 += 1.0;
+    }
+    let centroid = |k: u64| sums.get(&k).map(|s| (s.0 / s.2, s.1 / s.2));
+    for start_s in [0.5, 1.5, 2.53] {
+        let mut options = TrialOptions {
+            freq_hz: Some(1.0),
+            ..TrialOptions::default()
+        };
+        options.track.start_s = Some(start_s);
+        let trial = trial::run(
+            &dir.join("video.mp4"),
+            &layout,
+            &robot,
+            &options,
+            |_, _, _, _| Ok(()),
+        )?;
+        let v = trial.velocity.ok_or("no cycle velocity")?;
+        let first = trial.frames.first().ok_or("no frames")?.frame;
+        let end = first + 30 * v.cycles as u64;
+        let (a, b) = (
+            centroid(first).ok_or("truth")?,
+            centroid(end).ok_or("truth")?,
+        );
+        let (tvx, tvy) = ((b.0 - a.0) / v.cycles as f64, (b.1 - a.1) / v.cycles as f64);
+        let tol = 0.01 * tvx.hypot(tvy);
+        eprintln!(
+            "start {start_s} s: vx {:.3} vy {:.3}, truth {tvx:.3} {tvy:.3} over {} cycles",
+            v.vx, v.vy, v.cycles
+        );
+        assert!(
+            (v.vx - tvx).abs() <= tol && (v.vy - tvy).abs() <= tol,
+            "start {start_s} s: ({}, {}) against ({tvx}, {tvy})",
+            v.vx,
+            v.vy
+        );
+    }
+    Ok(())
+}

@@ -983,6 +983,19 @@ impl Tracker {
         }
     }
 
+    /// Whether `track` was fitted well: within [`RESTART_RMS_PX`], with at most two
+    /// bands not seen (interpolated or left out) — a track [`Tracker::process`] does
+    /// not start over from nothing.
+    pub fn trusted(track: &FrameTrack) -> bool {
+        let seen = track
+            .bands
+            .iter()
+            .flatten()
+            .filter(|b| b.status == BandStatus::Detected)
+            .count();
+        track.fit_rms_px.is_some_and(|rms| rms <= RESTART_RMS_PX) && seen + 2 >= track.bands.len()
+    }
+
     /// Whether `track` is worth fitting again from a later frame's state
     /// ([`Tracker::revisit`]): its frame was lost, or fitted doubtfully.
     pub fn doubtful(track: &FrameTrack) -> bool {

@@ -16,7 +16,13 @@
 //!   swap in them.
 //! - **Travelling velocity** ([`cycle_velocity`]): the centroid's displacement over
 //!   each whole gait cycle from the first frame, divided by the period; the mean over
-//!   cycles and its standard deviation across them (PRODUCT.md).
+//!   cycles and its standard deviation across them (PRODUCT.md). The displacement
+//!   hangs on the centroid at the cycles' two ends alone, so a cycle end on a frame
+//!   the tracker did not fit well (see [`trusted_path`]) takes the centroid from the
+//!   frames fitted well around it. (On the sidewinding sample at 30°, a frame or a
+//!   few per cycle put the centroid 4 to 17 cm off; with the clip started at 0.5 s,
+//!   where they fall on the cycles' ends, the velocity was 1.3 cm/s, 5 %, off the
+//!   truth.)
 
 use nalgebra::{Point2, Vector2};
 
@@ -37,6 +43,146 @@ pub fn cycle_velocity(
 ) -> Option<(Vector2<f64>, Vector2<f64>, usize)> {
     let all = vec![true; centroids.len()];
     cycle_velocity_covered(centroids, &all, fps, freq_hz).map(|(v, s, n, _)| (v, s, n))
+}
+
+/// Most gait periods [`trusted_path`] looks for a trusted frame at the same phase.
+pub const PERIODS_REACH: usize = 3;
+
+/// Most frames [`trusted_path`] looks for a trusted frame (either side).
+pub const TRUSTED_REACH: usize = 15;
+
+/// `centroids` with each frame not `trusted` (its fit doubtful: often a body fitted
+/// wrong, its centroid centimetres off) that lies more than `tolerance` off where the
+/// trusted frames put the centroid given that place instead:
+/// - with the gait `period` (in frames, rounded), from the trusted
+///   frame the fewest whole periods (up to [`PERIODS_REACH`], give or take a sixth
+///   of a period) later or earlier, less or plus the median displacement over as
+///   many frames of the trusted frames around it (within a sixth of a period): the
+///   path repeats each cycle, its bends included;
+/// - else between the nearest trusted frames before and after it (linearly), or,
+///   near an end of the clip, on the least-squares line through the (up to four)
+///   nearest trusted frames on its one side.
+///
+/// Only trusted frames within [`TRUSTED_REACH`] count for the second; a frame with
+/// no estimate keeps its own centroid, and so does a doubtful frame fitted right.
+pub fn trusted_path(
+    centroids: &[Point2<f64>],
+    trusted: &[bool],
+    period: Option<usize>,
+    tolerance: f64,
+) -> Vec<Point2<f64>> {
+    let n = centroids.len();
+    let good = |i: usize| i < n && trusted.get(i).copied().unwrap_or(false);
+    let reach = period.map_or(1, |p| (p / 6).max(1));
+    // The centroid of frame i from the trusted frame `p` frames from it, `later` or
+    // earlier.
+    let periodic = |i: usize, p: usize, later: bool| -> Option<Point2<f64>> {
+        let other = if later { i + p } else { i.checked_sub(p)? };
+        if !good(other) {
+            return None;
+        }
+        let moves: Vec<Vector2<f64>> = (i.saturating_sub(reach)..=i + reach)
+            .filter(|&j| good(j) && good(j + p))
+            .map(|j| centroids[j + p] - centroids[j])
+            .collect();
+        let moves = if later {
+            moves
+        } else {
+            (i.saturating_sub(reach)..=i + reach)
+                .filter(|&j| j >= p && good(j) && good(j - p))
+                .map(|j| centroids[j] - centroids[j - p])
+                .collect()
+        };
+        if moves.is_empty() {
+            return None;
+        }
+        let mut x: Vec<f64> = moves.iter().map(|m| m.x).collect();
+        let mut y: Vec<f64> = moves.iter().map(|m| m.y).collect();
+        let shift = Vector2::new(median(&mut x), median(&mut y));
+        Some(if later {
+            centroids[other] - shift
+        } else {
+            centroids[other] + shift
+        })
+    };
+    (0..n)
+        .map(|i| {
+            if good(i) {
+                return centroids[i];
+            }
+            // The nearest whole number of periods away that has an estimate; else
+            // the same give or take a frame, two, ...
+            let by_period = period.filter(|&p| p > 0).and_then(|p| {
+                (0..=reach)
+                    .flat_map(|d| {
+                        (1..=PERIODS_REACH).flat_map(move |k| {
+                            [k * p + d, (k * p).saturating_sub(d)]
+                                .into_iter()
+                                .flat_map(|span| [(span, true), (span, false)])
+                        })
+                    })
+                    .filter(|&(span, _)| span > 0)
+                    .find_map(|(span, later)| periodic(i, span, later))
+            });
+            let expected = by_period.or_else(|| {
+                let before: Vec<usize> = (i.saturating_sub(TRUSTED_REACH)..i)
+                    .rev()
+                    .filter(|&j| good(j))
+                    .take(4)
+                    .collect();
+                let after: Vec<usize> = (i + 1..(i + 1 + TRUSTED_REACH).min(n))
+                    .filter(|&j| good(j))
+                    .take(4)
+                    .collect();
+                match (before.first(), after.first()) {
+                    (Some(&a), Some(&b)) => {
+                        let f = (i - a) as f64 / (b - a) as f64;
+                        Some(Point2::from(
+                            centroids[a].coords.lerp(&centroids[b].coords, f),
+                        ))
+                    }
+                    (Some(_), None) => line_at(centroids, &before, i),
+                    (None, Some(_)) => line_at(centroids, &after, i),
+                    (None, None) => None,
+                }
+            });
+            match expected {
+                Some(p) if (p - centroids[i]).norm() > tolerance => p,
+                _ => centroids[i],
+            }
+        })
+        .collect()
+}
+
+/// The median of `values` (`NaN` if empty).
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    match values.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => values[n / 2],
+        n => 0.5 * (values[n / 2 - 1] + values[n / 2]),
+    }
+}
+
+/// The least-squares line through the centroids of `frames`, at frame `i` (`None`
+/// with fewer than two frames).
+fn line_at(centroids: &[Point2<f64>], frames: &[usize], i: usize) -> Option<Point2<f64>> {
+    if frames.len() < 2 {
+        return None;
+    }
+    let k = frames.len() as f64;
+    let t_mean = frames.iter().map(|&j| j as f64).sum::<f64>() / k;
+    let c_mean = frames
+        .iter()
+        .fold(Vector2::zeros(), |a, &j| a + centroids[j].coords)
+        / k;
+    let (mut num, mut den) = (Vector2::zeros(), 0.0);
+    for &j in frames {
+        let dt = j as f64 - t_mean;
+        num += (centroids[j].coords - c_mean) * dt;
+        den += dt * dt;
+    }
+    Some(Point2::from(c_mean + num / den * (i as f64 - t_mean)))
 }
 
 /// [`cycle_velocity`] over the cycles every frame of which is `covered` (the body
@@ -466,6 +612,66 @@ mod tests {
         let filled = fill_gaps(&v, |a, b, f| a + (b - a) * f).expect("filled");
         assert_eq!(filled, vec![1.0, 1.0, 2.0, 3.0, 4.0, 4.0]);
         assert!(fill_gaps::<f64>(&[None, None], |a, _, _| *a).is_none());
+    }
+
+    /// Steady motion plus a bend that repeats each cycle (a cusp, as sidewinding's
+    /// centroid has), 30 frames per cycle.
+    fn gait_path(n: usize) -> Vec<Point2<f64>> {
+        (0..n)
+            .map(|i| {
+                let phase = std::f64::consts::PI * i as f64 / 30.0;
+                Point2::new(0.8 * i as f64 + 3.0 * phase.sin().abs(), -0.1 * i as f64)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn misfit_frames_take_the_centroid_the_trusted_frames_put_there() {
+        let truth = gait_path(181);
+        let mut seen = truth.clone();
+        let mut trusted = vec![true; seen.len()];
+        // A frame or two fitted wrong at the same phase of every cycle, the first
+        // frame among them (so no trusted frame lies a whole number of periods from
+        // them: they are taken from frames a period give or take a frame away, and
+        // the bend of the path over that frame is their error); and doubtful frames
+        // fitted right, which stay as they are.
+        for c in 0..6 {
+            for i in [30 * c, 30 * c + 15, 30 * c + 16] {
+                seen[i].x += 10.0;
+                trusted[i] = false;
+            }
+            trusted[30 * c + 7] = false;
+            seen[30 * c + 7].y += 0.5;
+        }
+        let path = trusted_path(&seen, &trusted, Some(30), 2.0);
+        for (i, (p, t)) in path.iter().zip(&truth).enumerate() {
+            let (expected, within) = match (i % 30, trusted[i]) {
+                (7, _) => (seen[i], 1e-9),
+                (_, true) => (*t, 1e-9),
+                _ => (*t, 0.1),
+            };
+            assert!(
+                (p - expected).norm() < within,
+                "frame {i}: {p} vs {expected}"
+            );
+        }
+        let (v, std, cycles) = cycle_velocity(&path, 30.0, 1.0).expect("cycles");
+        assert_eq!(cycles, 6);
+        assert!((v - Vector2::new(24.0, -3.0)).norm() < 0.05, "{v}");
+        assert!(std.norm() < 0.05, "{std}");
+        // Taken as they are, the misfits on the cycles' ends are what is measured.
+        let (raw, _, _) = cycle_velocity(&seen, 30.0, 1.0).expect("cycles");
+        assert!((raw - v).norm() > 1.0, "{raw}");
+        // Without the period, between trusted frames
+        // (linearly): close on this path, the bend between them aside.
+        let path = trusted_path(&seen, &trusted, None, 2.0);
+        for i in [15, 16, 45, 46] {
+            assert!((path[i] - truth[i]).norm() < 3.5, "frame {i}: {}", path[i]);
+            assert!((seen[i] - truth[i]).norm() > 9.0);
+        }
+        // Nothing trusted: nothing changes.
+        let none = vec![false; seen.len()];
+        assert_eq!(trusted_path(&seen, &none, Some(30), 2.0), seen);
     }
 
     #[test]
