@@ -334,22 +334,6 @@ pub fn run(
         Point2::from(a.coords.lerp(&b.coords, f))
     })
     .unwrap_or_default();
-    let window = (VELOCITY_WINDOW_S * fps).round() as usize;
-    let vx = motion::savitzky_golay_velocity(
-        &filled.iter().map(|p| p.x).collect::<Vec<_>>(),
-        fps,
-        window,
-    );
-    let vy = motion::savitzky_golay_velocity(
-        &filled.iter().map(|p| p.y).collect::<Vec<_>>(),
-        fps,
-        window,
-    );
-    let velocities = frames
-        .iter()
-        .enumerate()
-        .map(|(i, f)| f.centroid.map(|_| [vx[i], vy[i]]))
-        .collect();
     let frequency = match options.freq_hz {
         Some(f) => Some((f, FrequencySource::Given)),
         None => {
@@ -379,12 +363,25 @@ pub fn run(
     // Frames fitted well (not doubtful, at most two bands unseen), as the tracker
     // judges a track it need not start over.
     let trusted: Vec<bool> = frames.iter().map(Tracker::trusted).collect();
-    // The cycle velocity hangs on the centroid at the cycles' ends: there, a doubtful
-    // frame's centroid far off the path the frames fitted well around it trace is
-    // taken from them ([`motion::trusted_path`]).
+    // The velocities from the centroid's path with a doubtful frame's centroid far
+    // off the path the frames fitted well around it trace taken from them
+    // ([`motion::trusted_path`]): the cycle velocity hangs on the centroid at the
+    // cycles' ends alone.
     let body_length = robot.geometry().total_length() / metres;
     let period = frequency.map(|(f, _)| (fps / f).round() as usize);
     let path = motion::trusted_path(&filled, &trusted, period, MISFIT_SHARE * body_length);
+    // The smoothed velocity too: one frame fitted wrong, its centroid 17 cm off, threw
+    // the Savitzky–Golay derivative 10 cm/s off over the half second around it.
+    let window = (VELOCITY_WINDOW_S * fps).round() as usize;
+    let vx =
+        motion::savitzky_golay_velocity(&path.iter().map(|p| p.x).collect::<Vec<_>>(), fps, window);
+    let vy =
+        motion::savitzky_golay_velocity(&path.iter().map(|p| p.y).collect::<Vec<_>>(), fps, window);
+    let velocities = frames
+        .iter()
+        .enumerate()
+        .map(|(i, f)| f.centroid.map(|_| [vx[i], vy[i]]))
+        .collect();
     let mut whole_cycles = 0;
     let velocity = frequency.and_then(|(f, _)| {
         let (v, std, cycles, whole) = motion::cycle_velocity_covered(&path, &covered, fps, f)?;

@@ -5,35 +5,21 @@
 //! (review it: it is the change's effect on every number a user sees).
 //!
 //! Tolerances: velocities and their spreads 0.02 floor units/s; every frame's
-//! centroid 0.05 floor units (0.5 mm for the samples' cm); detected fraction 0.01;
+//! centroid 0.05 floor units (0.5 mm for the samples' cm) and smoothed velocity 0.05
+//! floor units/s; detected fraction 0.01;
 //! per-frame contact counts equal in at least 97 % of frames. They absorb floating
 //! point differences between machines, not changes of method.
 #![allow(clippy::print_stderr)]
 
 mod common;
 
-use common::{repo_path, TestResult};
+use common::{repo_path, run_sample, TestResult};
 use serde_json::{json, Value};
-use srs_track::config::{FloorLayout, RobotSpec};
-use srs_track::trial::{self, TrialOptions};
 
 const SAMPLES: [(&str, f64); 2] = [("sidewinding", 1.0), ("helical-rolling", 0.5)];
 
 fn measure(name: &str, freq: f64) -> Result<Value, Box<dyn std::error::Error>> {
-    let dir = repo_path(&format!("samples/{name}"));
-    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
-    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
-    let options = TrialOptions {
-        freq_hz: Some(freq),
-        ..TrialOptions::default()
-    };
-    let t = trial::run(
-        &dir.join("video.mp4"),
-        &layout,
-        &robot,
-        &options,
-        |_, _, _, _| Ok(()),
-    )?;
+    let t = run_sample(name, freq, |_| {})?;
     let v = t.velocity.ok_or("no cycle velocity")?;
     let centroids: Vec<Value> = t
         .frames
@@ -41,10 +27,12 @@ fn measure(name: &str, freq: f64) -> Result<Value, Box<dyn std::error::Error>> {
         .map(|f| f.centroid.map_or(Value::Null, |c| json!([c.x, c.y])))
         .collect();
     let contacts: Vec<Value> = t.frames.iter().map(|f| json!(f.contacts)).collect();
+    let velocities: Vec<Value> = t.velocities.iter().map(|v| json!(v)).collect();
     Ok(json!({
         "vx": v.vx, "vy": v.vy, "vx_std": v.vx_std, "vy_std": v.vy_std, "cycles": v.cycles,
         "detected_fraction": t.detected_fraction(),
         "centroids": centroids,
+        "velocities": velocities,
         "contacts": contacts,
     }))
 }
@@ -105,6 +93,23 @@ fn samples_match_the_golden_files() -> TestResult {
                     q.is_array()
                 ),
             }
+        }
+        let (c, g) = (
+            now["velocities"].as_array().ok_or("velocities")?,
+            golden["velocities"].as_array().ok_or("golden velocities")?,
+        );
+        assert_eq!(c.len(), g.len(), "{name}: frames");
+        for (k, (p, q)) in c.iter().zip(g).enumerate() {
+            let at = |v: &Value, i: usize| v[i].as_f64().unwrap_or(f64::NAN);
+            let d = if p.is_null() && q.is_null() {
+                0.0
+            } else {
+                (at(p, 0) - at(q, 0)).hypot(at(p, 1) - at(q, 1))
+            };
+            assert!(
+                d <= 0.05,
+                "{name} frame {k}: smoothed velocity {d} from golden"
+            );
         }
         let (c, g) = (
             now["contacts"].as_array().ok_or("contacts")?,

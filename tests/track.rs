@@ -6,8 +6,9 @@ mod common;
 use std::collections::HashMap;
 use std::path::Path;
 
-use common::{repo_path, TestResult};
+use common::{repo_path, run_sample, TestResult};
 use srs_track::config::{FloorLayout, RobotSpec};
+use srs_track::track::motion::savitzky_golay_velocity;
 use srs_track::track::{FrameTrack, Tracker};
 use srs_track::trial::{self, Trial, TrialOptions};
 use srs_track::video::read_frame;
@@ -327,8 +328,6 @@ fn fresh_trials_match_their_truth() -> TestResult {
 #[test]
 fn the_cycle_velocity_does_not_hang_on_the_frames_at_the_cycles_ends() -> TestResult {
     let dir = repo_path("samples/sidewinding");
-    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
-    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
     // The true centroid per frame.
     let mut sums: HashMap<u64, (f64, f64, f64)> = HashMap::new();
     let mut reader = csv::Reader::from_path(dir.join("truth.csv"))?;
@@ -341,18 +340,7 @@ fn the_cycle_velocity_does_not_hang_on_the_frames_at_the_cycles_ends() -> TestRe
     }
     let centroid = |k: u64| sums.get(&k).map(|s| (s.0 / s.2, s.1 / s.2));
     for start_s in [0.5, 1.5, 2.53] {
-        let mut options = TrialOptions {
-            freq_hz: Some(1.0),
-            ..TrialOptions::default()
-        };
-        options.track.start_s = Some(start_s);
-        let trial = trial::run(
-            &dir.join("video.mp4"),
-            &layout,
-            &robot,
-            &options,
-            |_, _, _, _| Ok(()),
-        )?;
+        let trial = run_sample("sidewinding", 1.0, |o| o.track.start_s = Some(start_s))?;
         let v = trial.velocity.ok_or("no cycle velocity")?;
         let first = trial.frames.first().ok_or("no frames")?.frame;
         let end = first + 30 * v.cycles as u64;
@@ -372,6 +360,50 @@ fn the_cycle_velocity_does_not_hang_on_the_frames_at_the_cycles_ends() -> TestRe
             v.vx,
             v.vy
         );
+    }
+    Ok(())
+}
+
+/// The smoothed velocity (`body.csv`'s `vx, vy`) against the same filter on the true
+/// centroid, frame by frame, on both samples: within 1.5 cm/s RMS on sidewinding and
+/// 0.5 cm/s on helical rolling (measured 0.75 and 0.13). Taken through the frames
+/// fitted wrong as they were, the sidewinding sample's was 4.95 cm/s RMS off, 17 at
+/// worst.
+#[test]
+fn the_smoothed_velocity_follows_the_truths() -> TestResult {
+    for (name, freq, bound) in [("sidewinding", 1.0, 1.5), ("helical-rolling", 0.5, 0.5)] {
+        let dir = repo_path(&format!("samples/{name}"));
+        let trial = run_sample(name, freq, |_| {})?;
+        let mut sums: Vec<(f64, f64, f64)> = vec![(0.0, 0.0, 0.0); trial.frames.len()];
+        let mut reader = csv::Reader::from_path(dir.join("truth.csv"))?;
+        for record in reader.records() {
+            let r = record?;
+            if let Some(s) = sums.get_mut(r[0].parse::<usize>()?) {
+                s.0 += r[3].parse::<f64>()?;
+                s.1 += r[4].parse::<f64>()?;
+                s.2 += 1.0;
+            }
+        }
+        let window = (trial::VELOCITY_WINDOW_S * trial.info.fps).round() as usize;
+        let [tvx, tvy] = [0, 1].map(|k| {
+            let x: Vec<f64> = sums
+                .iter()
+                .map(|s| if k == 0 { s.0 / s.2 } else { s.1 / s.2 })
+                .collect();
+            savitzky_golay_velocity(&x, trial.info.fps, window)
+        });
+        let errors: Vec<f64> = trial
+            .velocities
+            .iter()
+            .enumerate()
+            .filter_map(|(i, v)| v.map(|v| (v[0] - tvx[i]).hypot(v[1] - tvy[i])))
+            .collect();
+        let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+        let worst = errors.iter().copied().fold(0.0, f64::max);
+        eprintln!(
+            "{name}: smoothed velocity {rms:.2} cm/s RMS off the truth's, {worst:.2} at worst"
+        );
+        assert!(rms <= bound, "{name}: {rms} cm/s RMS");
     }
     Ok(())
 }

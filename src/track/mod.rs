@@ -203,15 +203,19 @@ fn score_of(rms_px: f64, missing: usize, bands: usize) -> f64 {
 /// band not detected; lower is better. `None` for a frame where the body was not found.
 pub fn record_score(record: &FrameTrack) -> Option<f64> {
     let n = record.bands.len();
-    record.fit_rms_px.map(|rms| {
-        let detected = record
-            .bands
-            .iter()
-            .flatten()
-            .filter(|b| b.status == BandStatus::Detected)
-            .count();
-        score_of(rms, n - detected, n)
-    })
+    record
+        .fit_rms_px
+        .map(|rms| score_of(rms, n - detected(record), n))
+}
+
+/// The bands `record` detected (not interpolated, not left out).
+fn detected(record: &FrameTrack) -> usize {
+    record
+        .bands
+        .iter()
+        .flatten()
+        .filter(|b| b.status == BandStatus::Detected)
+        .count()
 }
 
 /// The bands' colours of `robot`: `(band colour, first colour)`.
@@ -987,13 +991,8 @@ impl Tracker {
     /// bands not seen (interpolated or left out) — a track [`Tracker::process`] does
     /// not start over from nothing.
     pub fn trusted(track: &FrameTrack) -> bool {
-        let seen = track
-            .bands
-            .iter()
-            .flatten()
-            .filter(|b| b.status == BandStatus::Detected)
-            .count();
-        track.fit_rms_px.is_some_and(|rms| rms <= RESTART_RMS_PX) && seen + 2 >= track.bands.len()
+        track.fit_rms_px.is_some_and(|rms| rms <= RESTART_RMS_PX)
+            && detected(track) + 2 >= track.bands.len()
     }
 
     /// Whether `track` is worth fitting again from a later frame's state

@@ -56,3 +56,27 @@ pub fn mirrored_board_layout(dir: &std::path::Path) -> std::io::Result<PathBuf> 
     std::fs::write(&layout, mirrored)?;
     Ok(layout)
 }
+
+/// The main job on the bundled sample `name` (`samples/NAME`) at `freq_hz`, with the
+/// other options `options` sets.
+pub fn run_sample(
+    name: &str,
+    freq_hz: f64,
+    options: impl FnOnce(&mut srs_track::trial::TrialOptions),
+) -> Result<srs_track::trial::Trial, Box<dyn std::error::Error>> {
+    let dir = repo_path(&format!("samples/{name}"));
+    let layout = srs_track::config::FloorLayout::load(&dir.join("floor.toml"))?;
+    let robot = srs_track::config::RobotSpec::load(&dir.join("robot.toml"))?;
+    let mut o = srs_track::trial::TrialOptions {
+        freq_hz: Some(freq_hz),
+        ..Default::default()
+    };
+    options(&mut o);
+    Ok(srs_track::trial::run(
+        &dir.join("video.mp4"),
+        &layout,
+        &robot,
+        &o,
+        |_, _, _, _| Ok(()),
+    )?)
+}
