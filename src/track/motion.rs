@@ -56,9 +56,9 @@ pub const TRUSTED_REACH: usize = 15;
 /// trusted frames put the centroid given that place instead:
 /// - with the gait `period` (in frames, rounded), from the trusted
 ///   frame the fewest whole periods (up to [`PERIODS_REACH`], give or take a sixth
-///   of a period) later or earlier, less or plus the median displacement over as
-///   many frames of the trusted frames around it (within a sixth of a period): the
-///   path repeats each cycle, its bends included;
+///   of a period, at most [`TRUSTED_REACH`] frames) later or earlier, less or plus
+///   the median displacement over as many frames of the trusted frames around it
+///   (within as much): the path repeats each cycle, its bends included;
 /// - else between the nearest trusted frames before and after it (linearly), or,
 ///   near an end of the clip, on the least-squares line through the (up to four)
 ///   nearest trusted frames on its one side.
@@ -73,7 +73,9 @@ pub fn trusted_path(
 ) -> Vec<Point2<f64>> {
     let n = centroids.len();
     let good = |i: usize| i < n && trusted.get(i).copied().unwrap_or(false);
-    let reach = period.map_or(1, |p| (p / 6).max(1));
+    // A sixth of a period, at most TRUSTED_REACH frames (a gait period of hours, from
+    // a tiny --freq, would otherwise make every doubtful frame search for long).
+    let reach = period.map_or(1, |p| (p / 6).clamp(1, TRUSTED_REACH));
     // The centroid of frame i from the trusted frame `p` frames from it, `later` or
     // earlier.
     let periodic = |i: usize, p: usize, later: bool| -> Option<Point2<f64>> {
@@ -121,7 +123,7 @@ pub fn trusted_path(
                                 .flat_map(|span| [(span, true), (span, false)])
                         })
                     })
-                    .filter(|&(span, _)| span > 0)
+                    .filter(|&(span, _)| span > 0 && span < n)
                     .find_map(|(span, later)| periodic(i, span, later))
             });
             let expected = by_period.or_else(|| {
