@@ -87,9 +87,10 @@ pub struct Trial {
 /// Window of the Savitzky–Golay velocity filter (s).
 pub const VELOCITY_WINDOW_S: f64 = 0.5;
 
-/// How far (as a share of the body's length) a doubtful frame's centroid may lie off
-/// the path of the frames fitted well around it before the cycle velocity takes the
-/// path's instead ([`motion::trusted_path`]): 2 %, 2.2 cm on the paper's robot. On the
+/// How far (as a share of the body's length) a doubtful frame's centroid (or a lost
+/// frame's, bridged) may lie off the path of the frames fitted well around it before
+/// the velocities (over cycles, and smoothed) take the path's instead
+/// ([`motion::trusted_path`]): 2 %, 2.2 cm on the paper's robot. On the
 /// sidewinding sample, doubtful frames fitted right lie up to about 1 cm off it, and
 /// frames fitted wrong 3 to 17 cm.
 pub const MISFIT_SHARE: f64 = 0.02;
@@ -371,7 +372,7 @@ pub fn run(
     let period = frequency.map(|(f, _)| (fps / f).round() as usize);
     let path = motion::trusted_path(&filled, &trusted, period, MISFIT_SHARE * body_length);
     // The smoothed velocity too: one frame fitted wrong, its centroid 17 cm off, threw
-    // the Savitzky–Golay derivative 10 cm/s off over the half second around it.
+    // the Savitzky–Golay derivative up to 17 cm/s off over the half second around it.
     let window = (VELOCITY_WINDOW_S * fps).round() as usize;
     let vx =
         motion::savitzky_golay_velocity(&path.iter().map(|p| p.x).collect::<Vec<_>>(), fps, window);

@@ -321,7 +321,8 @@ fn fresh_trials_match_their_truth() -> TestResult {
 
 /// The sidewinding sample started at 0.5 s, 1.5 s and 2.53 s, where frames fitted
 /// wrong (the centroid 4 to 17 cm off) fall on the gait cycles' ends: the cycle
-/// velocity within the bound (1 % of the speed) of the truth's over the same
+/// velocity within the bound (each of vx, vy within 1 % of the speed) of the
+/// truth's over the same
 /// cycles (the true centroid, the mean of the bands, a whole number of cycles apart
 /// from the first frame analysed). Taking those frames' centroids as they were put
 /// the velocity 1.3 to 1.8 cm/s off.
@@ -343,7 +344,12 @@ fn the_cycle_velocity_does_not_hang_on_the_frames_at_the_cycles_ends() -> TestRe
         let trial = run_sample("sidewinding", 1.0, |o| o.track.start_s = Some(start_s))?;
         let v = trial.velocity.ok_or("no cycle velocity")?;
         let first = trial.frames.first().ok_or("no frames")?.frame;
-        let end = first + 30 * v.cycles as u64;
+        // The cycles are whole and from the first frame (none left out: asserted).
+        assert_eq!(
+            v.cycles as f64,
+            ((trial.frames.len() - 1) as f64 / trial.info.fps).floor()
+        );
+        let end = first + (trial.info.fps * v.cycles as f64).round() as u64;
         let (a, b) = (
             centroid(first).ok_or("truth")?,
             centroid(end).ok_or("truth")?,

@@ -55,13 +55,15 @@ pub const TRUSTED_REACH: usize = 15;
 /// wrong, its centroid centimetres off) that lies more than `tolerance` off where the
 /// trusted frames put the centroid given that place instead:
 /// - with the gait `period` (in frames, rounded), from the trusted
-///   frame the fewest whole periods (up to [`PERIODS_REACH`], give or take a sixth
-///   of a period, at most [`TRUSTED_REACH`] frames) later or earlier, less or plus
-///   the median displacement over as many frames of the trusted frames around it
-///   (within as much): the path repeats each cycle, its bends included;
+///   frame a whole number of periods (up to [`PERIODS_REACH`]; exactly, the fewest
+///   first, else give or take a frame, two, … up to a sixth of a period, at most
+///   [`TRUSTED_REACH`] frames) later or earlier, less or plus the median displacement
+///   over as many frames of the trusted frames around it (within as much): the path
+///   repeats each cycle, its bends included;
 /// - else between the nearest trusted frames before and after it (linearly), or,
-///   near an end of the clip, on the least-squares line through the (up to four)
-///   nearest trusted frames on its one side.
+///   with none within [`TRUSTED_REACH`] on one side (near an end of the clip, or
+///   after a long doubtful stretch), on the least-squares line through the (up to
+///   four) nearest trusted frames on the other.
 ///
 /// Only trusted frames within [`TRUSTED_REACH`] count for the second; a frame with
 /// no estimate keeps its own centroid, and so does a doubtful frame fitted right.
@@ -83,12 +85,11 @@ pub fn trusted_path(
         if !good(other) {
             return None;
         }
-        let moves: Vec<Vector2<f64>> = (i.saturating_sub(reach)..=i + reach)
-            .filter(|&j| good(j) && good(j + p))
-            .map(|j| centroids[j + p] - centroids[j])
-            .collect();
-        let moves = if later {
-            moves
+        let moves: Vec<Vector2<f64>> = if later {
+            (i.saturating_sub(reach)..=i + reach)
+                .filter(|&j| good(j) && good(j + p))
+                .map(|j| centroids[j + p] - centroids[j])
+                .collect()
         } else {
             (i.saturating_sub(reach)..=i + reach)
                 .filter(|&j| j >= p && good(j) && good(j - p))
@@ -114,7 +115,7 @@ pub fn trusted_path(
             }
             // The nearest whole number of periods away that has an estimate; else
             // the same give or take a frame, two, ...
-            let by_period = period.filter(|&p| p > 0).and_then(|p| {
+            let by_period = period.filter(|&p| p > 0 && p < n).and_then(|p| {
                 (0..=reach)
                     .flat_map(|d| {
                         (1..=PERIODS_REACH).flat_map(move |k| {
