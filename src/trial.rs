@@ -371,6 +371,15 @@ pub fn run(
     let body_length = robot.geometry().total_length() / metres;
     let period = frequency.map(|(f, _)| (fps / f).round() as usize);
     let path = motion::trusted_path(&filled, &trusted, period, MISFIT_SHARE * body_length);
+    let repaired = (0..frames.len())
+        .filter(|&i| centroids[i].is_some() && path[i] != filled[i])
+        .count();
+    if repaired > 0 {
+        warnings.push(format!(
+            "{repaired} frames fitted doubtfully have their centroid more than {:.0} % of the body's length off the path of the frames fitted well around them: the velocities take the path's there (body.csv's x, y and tracks.csv keep the fitted body)",
+            100.0 * MISFIT_SHARE
+        ));
+    }
     // The smoothed velocity too: one frame fitted wrong, its centroid 17 cm off, threw
     // the Savitzky–Golay derivative up to 17 cm/s off over the half second around it.
     let window = (VELOCITY_WINDOW_S * fps).round() as usize;

@@ -374,7 +374,7 @@ fn the_cycle_velocity_does_not_hang_on_the_frames_at_the_cycles_ends() -> TestRe
 /// centroid, frame by frame, on both samples: within 1.5 cm/s RMS on sidewinding and
 /// 0.5 cm/s on helical rolling (measured 0.75 and 0.13). Taken through the frames
 /// fitted wrong as they were, the sidewinding sample's was 4.95 cm/s RMS off, 17 at
-/// worst.
+/// worst. The report's warnings say so where it happens (on sidewinding).
 #[test]
 fn the_smoothed_velocity_follows_the_truths() -> TestResult {
     for (name, freq, bound) in [("sidewinding", 1.0, 1.5), ("helical-rolling", 0.5, 0.5)] {
@@ -410,6 +410,13 @@ fn the_smoothed_velocity_follows_the_truths() -> TestResult {
             "{name}: smoothed velocity {rms:.2} cm/s RMS off the truth's, {worst:.2} at worst"
         );
         assert!(rms <= bound, "{name}: {rms} cm/s RMS");
+        // The report says where the velocities left the fitted centroid: on the
+        // sidewinding sample's misfit frames, not on helical rolling's.
+        let said = trial
+            .warnings
+            .iter()
+            .any(|w| w.contains("fitted doubtfully"));
+        assert_eq!(said, name == "sidewinding", "{name}: {:?}", trial.warnings);
     }
     Ok(())
 }
