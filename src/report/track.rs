@@ -266,14 +266,6 @@ fn predicted_at(prediction: &[usize], freq_hz: f64, t: f64) -> Option<usize> {
     Some(prediction[k])
 }
 
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    Some(v[v.len() / 2])
-}
-
 /// The summary of `trial`.
 pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summary {
     let units = context.layout.units.symbol();
@@ -327,7 +319,7 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
             tracked_frames: tracked,
             lost_frames: trial.frames.len() - tracked,
             restarts: trial.restarts,
-            fit_rms_px_median: median(trial.frames.iter().filter_map(|f| f.fit_rms_px).collect()),
+            fit_rms_px_median: crate::track::motion::median(trial.frames.iter().filter_map(|f| f.fit_rms_px).collect()),
             tipping_frames: trial.frames.iter().filter(|f| f.tipping).count(),
             mapping: MAPPING,
         },

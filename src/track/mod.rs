@@ -991,8 +991,7 @@ impl Tracker {
     /// bands not seen (interpolated or left out) — a track [`Tracker::process`] does
     /// not start over from nothing.
     pub fn trusted(track: &FrameTrack) -> bool {
-        track.fit_rms_px.is_some_and(|rms| rms <= RESTART_RMS_PX)
-            && detected(track) + 2 >= track.bands.len()
+        !Tracker::doubtful(track) && detected(track) + 2 >= track.bands.len()
     }
 
     /// Whether `track` is worth fitting again from a later frame's state

@@ -85,23 +85,27 @@ pub fn trusted_path(
         if !good(other) {
             return None;
         }
-        let moves: Vec<Vector2<f64>> = if later {
-            (i.saturating_sub(reach)..=i + reach)
-                .filter(|&j| good(j) && good(j + p))
-                .map(|j| centroids[j + p] - centroids[j])
-                .collect()
-        } else {
-            (i.saturating_sub(reach)..=i + reach)
-                .filter(|&j| j >= p && good(j) && good(j - p))
-                .map(|j| centroids[j] - centroids[j - p])
-                .collect()
+        // Pairs of trusted frames p apart, the one at i's end of the span within
+        // `reach` of i: (earlier, later).
+        let pairs: Vec<(usize, usize)> = (i.saturating_sub(reach)..=i + reach)
+            .filter_map(|j| {
+                if later {
+                    Some((j, j + p))
+                } else {
+                    Some((j.checked_sub(p)?, j))
+                }
+            })
+            .filter(|&(a, b)| good(a) && good(b))
+            .collect();
+        let along = |k: usize| {
+            median(
+                pairs
+                    .iter()
+                    .map(|&(a, b)| centroids[b][k] - centroids[a][k])
+                    .collect(),
+            )
         };
-        if moves.is_empty() {
-            return None;
-        }
-        let mut x: Vec<f64> = moves.iter().map(|m| m.x).collect();
-        let mut y: Vec<f64> = moves.iter().map(|m| m.y).collect();
-        let shift = Vector2::new(median(&mut x), median(&mut y));
+        let shift = Vector2::new(along(0)?, along(1)?);
         Some(if later {
             centroids[other] - shift
         } else {
@@ -157,13 +161,15 @@ pub fn trusted_path(
         .collect()
 }
 
-/// The median of `values` (`NaN` if empty).
-fn median(values: &mut [f64]) -> f64 {
+/// The median of `values` (the mean of the middle two of an even count; `None` if
+/// empty).
+pub fn median(mut values: Vec<f64>) -> Option<f64> {
     values.sort_by(f64::total_cmp);
-    match values.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => values[n / 2],
-        n => 0.5 * (values[n / 2 - 1] + values[n / 2]),
+    let n = values.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(values[n / 2]),
+        _ => Some(0.5 * (values[n / 2 - 1] + values[n / 2])),
     }
 }
 
