@@ -1518,31 +1518,27 @@ mod tests {
                 height: model.camera().height,
                 bgr: renderer.render(std::slice::from_ref(&pose), 0),
             };
-            let table = ColourTable::new(&[Rgb([242, 194, 0]), Rgb([216, 30, 30])]);
+            // Measured as the tracker measures a frame: each band's window from its
+            // predicted place (`Tracker::observe`).
+            let tracker = tracker_for(model.clone());
+            let observed = tracker.observe(&frame, &truth);
             let mut errors = Vec::new();
-            let mut observed = Vec::new();
-            for i in 0..model.band_s.len() {
+            for (i, found) in observed.iter().enumerate() {
                 let predicted = model.predict_band(&pose, i).expect("in view");
-                let class = if i == 0 { 2 } else { 1 };
-                let found = colour::refine_centre(&frame, &table, class, predicted, 8.0, 3);
                 let found = found.expect("band found");
                 errors.push((found.centre - predicted).norm());
                 // The blob's spread as the model has it (edge pixels that fail the
                 // colour test make it up to a fifth smaller).
                 let app = model.appearance(&pose, i).expect("visible");
                 let scale = app.cov[0].max(app.cov[2]);
+                let cov = found.cov.expect("the window holds the whole blob");
                 for k in 0..3 {
                     assert!(
-                        (found.cov[k] - app.cov[k]).abs() <= 0.3 * scale,
-                        "tilt {tilt} band {i}: covariance {:?} vs model {:?}",
-                        found.cov,
+                        (cov[k] - app.cov[k]).abs() <= 0.3 * scale,
+                        "tilt {tilt} band {i}: covariance {cov:?} vs model {:?}",
                         app.cov
                     );
                 }
-                observed.push(Some(BandObservation {
-                    centre: found.centre,
-                    cov: Some(found.cov),
-                }));
             }
             #[allow(clippy::print_stderr)]
             {
@@ -1566,14 +1562,18 @@ mod tests {
                     fit.rms_px
                 );
             }
-            // A blob of a few dozen classified pixels has its centre quantised: typically
-            // 0.2 px, worst 0.9 px here (an end band, or one seen along the tube).
+            // The model against the renderer, no noise: a median 0.12-0.22 px, worst
+            // 0.73 px (the tail's end band with its cap, at 0°). Not quantisation: a
+            // window of 8 px, which cut these 16-row blobs, gave up to 0.84 px (band 10
+            // at 30°; 0.35 px in the tracker's own window). Centres this good still
+            // leave a free raised end 12-27 mm off in 3D (printed above): a view's
+            // weakest direction.
             let worst = errors.iter().copied().fold(0.0, f64::max);
             let mut sorted = errors.clone();
             sorted.sort_by(f64::total_cmp);
             let median = sorted[sorted.len() / 2];
-            assert!(worst < 1.0, "tilt {tilt}: worst {worst} px");
-            assert!(median < 0.35, "tilt {tilt}: median {median} px");
+            assert!(worst < 0.8, "tilt {tilt}: worst {worst} px");
+            assert!(median < 0.25, "tilt {tilt}: median {median} px");
         }
     }
 }
