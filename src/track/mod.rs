@@ -1566,7 +1566,7 @@ mod tests {
             // 0.73 px (the tail's end band with its cap, at 0°). Not quantisation: a
             // window of 8 px, which cut these 16-row blobs, gave up to 0.84 px (band 10
             // at 30°; 0.35 px in the tracker's own window). Centres this good still
-            // leave a free raised end 12-27 mm off in 3D (printed above): a view's
+            // leave a free raised end 12-28 mm off in 3D (printed above): a view's
             // weakest direction.
             let worst = errors.iter().copied().fold(0.0, f64::max);
             let mut sorted = errors.clone();
