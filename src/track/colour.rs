@@ -21,6 +21,11 @@
 //! - [`refine_centre`] finds a band's sub-pixel centre in a full-resolution window
 //!   around a predicted position: the mean of the band-coloured pixels in a circle,
 //!   re-centred until it stops moving (a mean shift).
+//!
+//! [`covered_centre`] then gives the centre a band's floor point is taken from: its
+//! pixels, and the pixels at its rim by how much of the band each holds
+//! ([`ColourTable::tint`]), so that a band lit from one side is not found nearer its
+//! lit edge.
 
 use nalgebra::Point2;
 
@@ -43,6 +48,9 @@ pub const NONE: u8 = 0;
 #[derive(Clone)]
 pub struct ColourTable {
     table: Vec<u8>,
+    /// Each class's colour less its grey, as a unit vector (RGB): the direction
+    /// of [`ColourTable::tint`].
+    tints: Vec<[f64; 3]>,
 }
 
 impl std::fmt::Debug for ColourTable {
@@ -101,7 +109,34 @@ impl ColourTable {
             }
             *slot = best.map_or(NONE, |(_, class)| class);
         }
-        ColourTable { table }
+        let tints = colours
+            .iter()
+            .map(|c| {
+                let rgb = c.0.map(f64::from);
+                let grey = (rgb[0] + rgb[1] + rgb[2]) / 3.0;
+                let d = rgb.map(|x| x - grey);
+                let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-9);
+                d.map(|x| x / norm)
+            })
+            .collect();
+        ColourTable { table, tints }
+    }
+
+    /// How much of class `class`'s colour a BGR pixel holds: the pixel less its
+    /// grey, along the class colour less its grey. Linear in the pixel, so a pixel
+    /// that is part band, part grey skin holds the band's share of it by area, and
+    /// a band in shade holds less in proportion. 0 for an unknown class.
+    #[inline]
+    pub fn tint(&self, class: u8, bgr: &[u8]) -> f64 {
+        let Some(d) = (class as usize)
+            .checked_sub(1)
+            .and_then(|k| self.tints.get(k))
+        else {
+            return 0.0;
+        };
+        let (r, g, b) = (f64::from(bgr[2]), f64::from(bgr[1]), f64::from(bgr[0]));
+        let grey = (r + g + b) / 3.0;
+        (r - grey) * d[0] + (g - grey) * d[1] + (b - grey) * d[2]
     }
 
     /// The class of a BGR pixel.
@@ -315,6 +350,160 @@ pub fn refine_centre(
     last
 }
 
+/// The centre of the band of class `class` within `radius` of `centre` (a
+/// [`refine_centre`]), by coverage: each pixel of the class counts whole, and each
+/// pixel next to one that is not of the class counts by how much of the band it
+/// holds, its [`ColourTable::tint`] over that of the band beside it (the most of
+/// its neighbours of the class), the background's tint (the median of the window's
+/// pixels away from the band) taken off both. `centre` where the window holds no
+/// pixel of the class.
+///
+/// A light from one side leaves one edge of a band darker than the other. A pixel
+/// there, half band and half floor, looks more like the floor than a pixel half
+/// band on the lit edge does, and falls out of the class where the lit one stays
+/// in: the class's pixels are centred towards the lit edge. On the synthetic
+/// trials (light from one side and above) that put the helical bands' floor points
+/// about 1 mm off towards the light at 0° (rendered with the light straight above
+/// instead, the bias went); counted by coverage, the two edges count alike.
+pub fn covered_centre(
+    frame: &Frame,
+    table: &ColourTable,
+    class: u8,
+    centre: Point2<f64>,
+    radius: f64,
+) -> Point2<f64> {
+    const OUTSIDE: u8 = 0;
+    const OTHER: u8 = 1;
+    const BAND: u8 = 2;
+    // The margin (px) about the band's pixels the background is taken from.
+    const RING: usize = 3;
+    let (w, h) = (frame.width as i64, frame.height as i64);
+    let r = radius.ceil() as i64 + 1;
+    let (u0, v0) = (centre.x.round() as i64 - r, centre.y.round() as i64 - r);
+    let side = (2 * r + 1) as usize;
+    let pixel = |i: usize, j: usize| {
+        let p = (((v0 + j as i64) * w + u0 + i as i64) * 3) as usize;
+        &frame.bgr[p..p + 3]
+    };
+    // Which pixels of the circle (and of the frame) are of the class.
+    let mut state = vec![OUTSIDE; side * side];
+    let (mut lo_i, mut lo_j, mut hi_i, mut hi_j) = (side, side, 0, 0);
+    for j in 0..side {
+        let v = v0 + j as i64;
+        let dv = v as f64 - centre.y;
+        let reach = radius * radius - dv * dv;
+        if reach < 0.0 || !(0..h).contains(&v) {
+            continue;
+        }
+        let half = reach.sqrt();
+        let first = ((centre.x - half).ceil() as i64).max(u0).max(0);
+        let last = ((centre.x + half).floor() as i64)
+            .min(u0 + side as i64 - 1)
+            .min(w - 1);
+        for u in first..=last {
+            let i = (u - u0) as usize;
+            state[j * side + i] = if table.class_bgr(pixel(i, j)) == class {
+                (lo_i, lo_j, hi_i, hi_j) = (lo_i.min(i), lo_j.min(j), hi_i.max(i), hi_j.max(j));
+                BAND
+            } else {
+                OTHER
+            };
+        }
+    }
+    if lo_i > hi_i {
+        return centre;
+    }
+    // Only the band's box and a margin of RING_PX about it matter from here.
+    let (lo_i, lo_j) = (lo_i.saturating_sub(RING), lo_j.saturating_sub(RING));
+    let (hi_i, hi_j) = ((hi_i + RING).min(side - 1), (hi_j + RING).min(side - 1));
+    // The most tint of the class's pixels among each pixel and its eight
+    // neighbours (−∞ away from the band): the class's tints, their most over each
+    // row's three, then over each column's three.
+    let (bw, bh) = (hi_i - lo_i + 1, hi_j - lo_j + 1);
+    let mut own = vec![f64::NEG_INFINITY; bw * bh];
+    for j in 0..bh {
+        for i in 0..bw {
+            if state[(lo_j + j) * side + lo_i + i] == BAND {
+                own[j * bw + i] = table.tint(class, pixel(lo_i + i, lo_j + j));
+            }
+        }
+    }
+    let mut across = vec![f64::NEG_INFINITY; bw * bh];
+    for j in 0..bh {
+        let row = &own[j * bw..(j + 1) * bw];
+        for i in 0..bw {
+            let mut m = row[i];
+            if i > 0 {
+                m = m.max(row[i - 1]);
+            }
+            if i + 1 < bw {
+                m = m.max(row[i + 1]);
+            }
+            across[j * bw + i] = m;
+        }
+    }
+    let mut beside = vec![f64::NEG_INFINITY; bw * bh];
+    for j in 0..bh {
+        for i in 0..bw {
+            let mut m = across[j * bw + i];
+            if j > 0 {
+                m = m.max(across[(j - 1) * bw + i]);
+            }
+            if j + 1 < bh {
+                m = m.max(across[(j + 1) * bw + i]);
+            }
+            beside[j * bw + i] = m;
+        }
+    }
+    // The background's tint: the median of the pixels about the band, not next
+    // to it.
+    let mut background = Vec::with_capacity(bw * bh);
+    for j in 0..bh {
+        for i in 0..bw {
+            if beside[j * bw + i] == f64::NEG_INFINITY
+                && state[(lo_j + j) * side + lo_i + i] == OTHER
+            {
+                background.push(table.tint(class, pixel(lo_i + i, lo_j + j)));
+            }
+        }
+    }
+    let bg = if background.is_empty() {
+        0.0
+    } else {
+        let middle = background.len() / 2;
+        *background.select_nth_unstable_by(middle, f64::total_cmp).1
+    };
+    let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
+    for j in 0..bh {
+        for i in 0..bw {
+            let full = beside[j * bw + i];
+            let at = state[(lo_j + j) * side + lo_i + i];
+            if full == f64::NEG_INFINITY || at == OUTSIDE {
+                continue;
+            }
+            let (ci, cj) = (lo_i + i, lo_j + j);
+            let cover = if at == BAND {
+                1.0
+            } else if full - bg > 1e-6 {
+                ((table.tint(class, pixel(ci, cj)) - bg) / (full - bg)).clamp(0.0, 1.0)
+            } else {
+                continue;
+            };
+            let (du, dv) = (
+                (u0 + ci as i64) as f64 - centre.x,
+                (v0 + cj as i64) as f64 - centre.y,
+            );
+            sw += cover;
+            su += cover * du;
+            sv += cover * dv;
+        }
+    }
+    if sw <= 0.0 {
+        return centre;
+    }
+    Point2::new(centre.x + su / sw, centre.y + sv / sw)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -383,5 +572,70 @@ mod tests {
         let blobs = find_candidates(&frame, &table, 10.0, 500.0);
         assert_eq!(blobs.len(), 1);
         assert!((blobs[0].centre - centre).norm() < 1.0, "{:?}", blobs[0]);
+    }
+
+    /// A band on a tube lying across the image, lit from above it: the shade falls
+    /// from 1 at the tube's top edge to 0.35 at its bottom one (the renderer's
+    /// ambient share), on a carpet-coloured floor; the edges at y = 12.1 and 27.9
+    /// leave the rows there 0.4 covered (pixel j covers j ± 0.5). The band's centre
+    /// is at y = 20.
+    fn shaded_band_frame() -> Frame {
+        let (w, h) = (40u32, 40u32);
+        let floor = [150.0, 138.0, 122.0];
+        let (top, bottom) = (12.1, 27.9);
+        let mut data = vec![0u8; (w * h * 3) as usize];
+        for v in 0..h {
+            let y = v as f64;
+            let cover = ((y + 0.5).min(bottom) - (y - 0.5).max(top)).clamp(0.0, 1.0);
+            let shade = 1.0 - 0.65 * ((y - top) / (bottom - top)).clamp(0.0, 1.0);
+            for u in 0..w {
+                // The band over columns 15-24, the grey skin of the tube either side.
+                let paint = if (15..25).contains(&u) {
+                    YELLOW.0.map(f64::from)
+                } else {
+                    [58.0, 58.0, 64.0]
+                };
+                let rgb: [u8; 3] = std::array::from_fn(|k| {
+                    (cover * paint[k] * shade + (1.0 - cover) * floor[k]).round() as u8
+                });
+                let p = ((v * w + u) * 3) as usize;
+                data[p..p + 3].copy_from_slice(&bgr(rgb));
+            }
+        }
+        Frame {
+            width: w,
+            height: h,
+            bgr: data,
+        }
+    }
+
+    #[test]
+    fn a_band_lit_from_one_side_is_centred_by_coverage() {
+        let frame = shaded_band_frame();
+        let table = ColourTable::new(&[YELLOW]);
+        let found =
+            refine_centre(&frame, &table, 1, Point2::new(20.0, 20.0), 12.0, 5).expect("band found");
+        // The class's pixels: the lit edge's row in, the dark edge's out, so
+        // rows 12-27 and a centre half a row towards the light.
+        assert!((found.centre.y - 19.5).abs() < 0.02, "{:?}", found.centre);
+        // By coverage the dark edge's row counts by what it holds of the band
+        // (against the window's median background: here the tube's skin, which
+        // the floor's faint tint lies above, so a little less than its 0.4).
+        let covered = covered_centre(&frame, &table, 1, found.centre, 12.0);
+        assert!(
+            covered.y > found.centre.y + 0.1 && covered.y < 20.0,
+            "{covered:?}"
+        );
+        assert!((covered.x - found.centre.x).abs() < 1e-9);
+        // Nothing of the class in the window: the centre as given.
+        let away = covered_centre(&frame, &table, 1, Point2::new(20.0, 3.0), 2.0);
+        assert_eq!(away, Point2::new(20.0, 3.0));
+        // A pixel's tint is linear in it: half band, half grey holds half.
+        let grey = [100u8, 100, 100];
+        let half: [u8; 3] = std::array::from_fn(|k| ((YELLOW.0[k] as u16 + 100) / 2) as u8);
+        let t = |rgb: [u8; 3]| table.tint(1, &bgr(rgb));
+        assert!((t(half) - 0.5 * (t(YELLOW.0) + t(grey))).abs() < 1.0);
+        assert!(t(grey).abs() < 1e-9);
+        assert_eq!(table.tint(2, &bgr(YELLOW.0)), 0.0);
     }
 }

@@ -464,6 +464,23 @@ impl Tracker {
             .collect()
     }
 
+    /// The radius (px) of the window band `i` is measured in about its place in
+    /// `predicted`: a little under halfway to the nearer neighbour's, at most two
+    /// band widths, at least 4 px.
+    fn window_radius(&self, predicted: &[Option<Point2<f64>>], i: usize) -> f64 {
+        let n = predicted.len();
+        let Some(p) = predicted[i] else {
+            return 4.0;
+        };
+        let neighbour = [i.checked_sub(1), (i + 1 < n).then_some(i + 1)]
+            .into_iter()
+            .flatten()
+            .filter_map(|j| predicted[j].map(|q| (q - p).norm()))
+            .fold(f64::INFINITY, f64::min);
+        let band_px = (self.band_area_m2.sqrt() * self.scale_at(&p)).max(2.0);
+        (0.45 * neighbour).min(2.0 * band_px).max(4.0)
+    }
+
     /// Finds the bands near where the body predicts them.
     fn measure(
         &self,
@@ -474,14 +491,8 @@ impl Tracker {
         let mut found: Vec<Option<BandObservation>> = (0..n)
             .map(|i| {
                 let p = predicted[i]?;
-                let neighbour = [i.checked_sub(1), (i + 1 < n).then_some(i + 1)]
-                    .into_iter()
-                    .flatten()
-                    .filter_map(|j| predicted[j].map(|q| (q - p).norm()))
-                    .fold(f64::INFINITY, f64::min);
                 let scale = self.scale_at(&p);
-                let band_px = (self.band_area_m2.sqrt() * scale).max(2.0);
-                let radius = (0.45 * neighbour).min(2.0 * band_px).max(4.0);
+                let radius = self.window_radius(predicted, i);
                 let min_pixels = ((0.1 * self.band_area_m2 * scale * scale) as usize).max(3);
                 let r = colour::refine_centre(
                     frame,
@@ -905,7 +916,7 @@ impl Tracker {
             .iter()
             .map(|&u| u <= MAX_BRIDGE_FRAMES)
             .collect();
-        let track = self.frame_track(&fit, &observed, &fitted_px, &kept, index, time_s);
+        let track = self.frame_track(frame, &fit, &observed, &fitted_px, &kept, index, time_s);
         // Predict the next frame: the fitted band positions moved as much as last time.
         self.predicted = (0..n)
             .map(|i| {
@@ -931,8 +942,10 @@ impl Tracker {
     /// out: nothing pins it there (the last section's bend is free), and on the
     /// synthetic trials the fitted body put such bands a median 8 to 30 cm from
     /// where they were. The centroid still counts it where the fitted body puts it.
+    #[allow(clippy::too_many_arguments)]
     fn frame_track(
         &self,
+        frame: &Frame,
         fit: &BodyFit,
         observed: &[Option<BandObservation>],
         fitted_px: &[Option<Point2<f64>>],
@@ -960,8 +973,13 @@ impl Tracker {
             let contact = heights[j] - lowest <= CONTACT_TOLERANCE_M;
             let (floor, status, pixel) = match (observed[i].map(|o| o.centre), fitted) {
                 (Some(obs), Some(pred)) => {
-                    // The measured centre, less the fit's offset of a band's visible
-                    // centre from its axis, back onto the plane of its fitted height.
+                    // The measured centre (by coverage: a band lit from one side is
+                    // not placed towards its lit edge), less the fit's offset of a
+                    // band's visible centre from its axis, back onto the plane of its
+                    // fitted height.
+                    let radius = self.window_radius(fitted_px, i);
+                    let obs =
+                        colour::covered_centre(frame, &self.table, self.classes[i], obs, radius);
                     let bias = pred - cam.project(&axis).unwrap_or(pred);
                     let at = cam.pixel_to_plane(&(obs - bias), axis.z).unwrap_or(axis);
                     (at, BandStatus::Detected, obs)
@@ -1021,6 +1039,7 @@ impl Tracker {
             })
             .collect();
         Some(self.frame_track(
+            frame,
             &again.0,
             &again.1,
             &self.predicted_bands(&again.0.state),
@@ -1384,7 +1403,15 @@ mod tests {
             .model
             .fit(&truth, &observed, &FitSettings::default());
         let fitted_px = tracker.predicted_bands(&fit.state);
-        let record = tracker.frame_track(&fit, &observed, &fitted_px, &vec![true; n], 7, 0.25);
+        // No image behind the bands: their centres stand as measured.
+        let cam = tracker.model.camera();
+        let blank = Frame {
+            width: cam.width,
+            height: cam.height,
+            bgr: vec![0; (cam.width * cam.height * 3) as usize],
+        };
+        let kept = vec![true; n];
+        let record = tracker.frame_track(&blank, &fit, &observed, &fitted_px, &kept, 7, 0.25);
         let status: Vec<Option<BandStatus>> = record
             .bands
             .iter()
