@@ -354,9 +354,9 @@ pub fn refine_centre(
 /// [`refine_centre`]), by coverage: each pixel of the class counts whole, and each
 /// pixel next to one that is not of the class counts by how much of the band it
 /// holds, its [`ColourTable::tint`] over that of the band beside it (the most of
-/// its neighbours of the class), the background's tint (the median of the window's
-/// pixels away from the band) taken off both. `centre` where the window holds no
-/// pixel of the class.
+/// its neighbours of the class), the background's tint (the median of the pixels
+/// within a few pixels of the band's box but not next to it) taken off both.
+/// `centre` where the window holds no pixel of the class.
 ///
 /// A light from one side leaves one edge of a band darker than the other. A pixel
 /// there, half band and half floor, looks more like the floor than a pixel half
@@ -413,7 +413,7 @@ pub fn covered_centre(
     if lo_i > hi_i {
         return centre;
     }
-    // Only the band's box and a margin of RING_PX about it matter from here.
+    // Only the band's box and a margin of RING about it matter from here.
     let (lo_i, lo_j) = (lo_i.saturating_sub(RING), lo_j.saturating_sub(RING));
     let (hi_i, hi_j) = ((hi_i + RING).min(side - 1), (hi_j + RING).min(side - 1));
     // The most tint of the class's pixels among each pixel and its eight
