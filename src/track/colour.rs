@@ -352,7 +352,7 @@ pub fn refine_centre(
 
 /// The centre of the band of class `class` within `radius` of `centre` (a
 /// [`refine_centre`]), by coverage: each pixel of the class counts whole, and each
-/// pixel next to one that is not of the class counts by how much of the band it
+/// pixel not of the class but next to one that is counts by how much of the band it
 /// holds, its [`ColourTable::tint`] over that of the band beside it (the most of
 /// its neighbours of the class), the background's tint (the median of the pixels
 /// within a few pixels of the band's box but not next to it) taken off both.
