@@ -180,6 +180,68 @@ fn samples_match_their_truth() -> TestResult {
     Ok(())
 }
 
+/// Each band's height uncertainty (`BandTrack::height_sd`, from the body fit) against
+/// the truth on the helical-rolling sample, whose head is raised up to 16 cm and seen
+/// at 30°: the true height lies within two standard deviations in at least 95 % of
+/// the measured bands (measured: 99.5 %); the uncertainty is not vacuous (its median
+/// is at most three times the height error's RMS; measured 1.0 times); and it tells
+/// the raised free end from a band on the floor (median over frames: band 0 about
+/// 12 mm, band 4 about 0.6 mm, measured). Not asserted on the sidewinding sample:
+/// there the frames fitted wrong (a wrong local minimum, up to 17 cm off) lie outside
+/// any local uncertainty; 89 % lie within two standard deviations.
+#[test]
+fn height_uncertainty_covers_the_truth() -> TestResult {
+    let dir = repo_path("samples/helical-rolling");
+    let (trial, _) = analyse(&dir, Some(0.5))?;
+    let mut truth: HashMap<(u64, usize), f64> = HashMap::new();
+    for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
+        let row = row?;
+        truth.insert((row[0].parse()?, row[2].parse()?), row[5].parse()?);
+    }
+    let n = trial.frames.first().map_or(0, |f| f.bands.len());
+    let (mut within, mut measured, mut sq) = (0usize, 0usize, 0.0);
+    let mut sds: Vec<f64> = Vec::new();
+    let mut per_band: Vec<Vec<f64>> = vec![Vec::new(); n];
+    for f in &trial.frames {
+        for (i, b) in f.bands.iter().enumerate() {
+            let Some(b) = b else { continue };
+            let (Some(sd), Some(z), Some(_)) = (b.height_sd, truth.get(&(f.frame, i)), b.floor_sd)
+            else {
+                continue;
+            };
+            let e = b.floor.z - z;
+            measured += 1;
+            within += usize::from(e.abs() <= 2.0 * sd);
+            sq += e * e;
+            sds.push(sd);
+            per_band[i].push(sd);
+        }
+    }
+    assert!(measured > 1000, "{measured} bands measured");
+    let coverage = within as f64 / measured as f64;
+    let rms = (sq / measured as f64).sqrt();
+    sds.sort_by(f64::total_cmp);
+    let median = sds[sds.len() / 2];
+    let band_median = |i: usize| {
+        let mut v = per_band[i].clone();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    eprintln!(
+        "height within 2 sd: {:.1} %; median sd {median:.3} cm, error RMS {rms:.3} cm; band 0 {:.3}, band 4 {:.3} cm",
+        100.0 * coverage,
+        band_median(0),
+        band_median(4)
+    );
+    assert!(coverage >= 0.95, "coverage {coverage}");
+    assert!(median <= 3.0 * rms, "median sd {median} against RMS {rms}");
+    assert!(
+        band_median(0) >= 0.5 && band_median(4) <= 0.1,
+        "raised end vs floor"
+    );
+    Ok(())
+}
+
 /// A frame whose track was lost is fitted again from the next frame's state
 /// (`Tracker::revisit`, what the main job does for every doubtful frame): on the
 /// helical-rolling sample, the first frame recovered that way puts every band within

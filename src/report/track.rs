@@ -162,6 +162,11 @@ pub struct TrackingSummary {
     /// Frames whose body was fitted as tipping over (resting on its lowest point
     /// only) rather than at rest on the facet of its hull under its centre of mass.
     pub tipping_frames: usize,
+    /// Per band, the median over the frames it was measured in of the standard
+    /// deviation its fitted height gives its floor position (floor units; see
+    /// `tracks.csv`): large where one view pins the height badly, a raised part of
+    /// the body running across the line of sight. Image noise is not in it.
+    pub floor_sd_from_height_median: Vec<Option<f64>>,
     /// How image points become floor points.
     pub mapping: &'static str,
 }
@@ -321,6 +326,17 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
             restarts: trial.restarts,
             fit_rms_px_median: crate::track::motion::median(trial.frames.iter().filter_map(|f| f.fit_rms_px).collect()),
             tipping_frames: trial.frames.iter().filter(|f| f.tipping).count(),
+            floor_sd_from_height_median: (0..context.robot.markers.positions.len())
+                .map(|i| {
+                    crate::track::motion::median(
+                        trial
+                            .frames
+                            .iter()
+                            .filter_map(|f| f.bands.get(i)?.as_ref()?.floor_sd)
+                            .collect(),
+                    )
+                })
+                .collect(),
             mapping: MAPPING,
         },
         gait: GaitSummary {
@@ -501,6 +517,16 @@ pub fn markdown(s: &Summary) -> String {
         s.tracking.tipping_frames,
         fmt_opt(s.tracking.fit_rms_px_median, 2),
         capitalise(s.tracking.mapping)
+    ));
+    md.push_str(&format!(
+        "Floor-position uncertainty from each band's fitted height (median σ per band, {u}; image noise not included): {}.\n\n",
+        s.tracking
+            .floor_sd_from_height_median
+            .iter()
+            .enumerate()
+            .map(|(i, sd)| format!("{i}: {}", fmt_opt(*sd, 2)))
+            .collect::<Vec<_>>()
+            .join(", ")
     ));
     md.push_str("## Contacts\n\n");
     md.push_str("| contacts | observed (frames) | predicted (steps) |\n|---|---|---|\n");

@@ -1194,6 +1194,48 @@ impl BodyModel {
         }
     }
 
+    /// Standard deviation (m) of each band's fitted neutral-axis height at `state`,
+    /// fitted to `observed` with `settings`: the fit's normalised residuals'
+    /// Jacobian `J` there gives the parameters' covariance `(JᵀJ)⁻¹` (the bands'
+    /// errors taken as [`PIXEL_SIGMA`], their shapes' as [`COV_SIGMA`]), carried to
+    /// each band's height through its gradient. `None` where the fit's normal
+    /// matrix cannot be inverted.
+    pub fn height_sigmas(
+        &self,
+        state: &BodyState,
+        observed: &[Option<BandObservation>],
+        settings: &FitSettings,
+    ) -> Option<Vec<f64>> {
+        let m = state.params();
+        let zero = DVector::zeros(m);
+        let mut scratch = self.scratch();
+        let r = self.residuals(state, &zero, observed, settings, &mut scratch);
+        let j = self.jacobian(state, &zero, observed, settings, &mut scratch, r.len());
+        let covariance = (j.transpose() * &j).cholesky()?.inverse();
+        let n = self.band_s.len();
+        const STEP: f64 = 1e-6;
+        let mut gradients = DMatrix::zeros(n, m);
+        for k in 0..m {
+            let mut x = zero.clone();
+            x[k] = STEP;
+            let up = state.stepped(&x).pose(self.geometry);
+            x[k] = -STEP;
+            let down = state.stepped(&x).pose(self.geometry);
+            for i in 0..n {
+                gradients[(i, k)] =
+                    (self.band_point(&up, i).z - self.band_point(&down, i).z) / (2.0 * STEP);
+            }
+        }
+        Some(
+            (0..n)
+                .map(|i| {
+                    let g = gradients.row(i).transpose();
+                    (g.transpose() * &covariance * &g)[(0, 0)].max(0.0).sqrt()
+                })
+                .collect(),
+        )
+    }
+
     /// The fit's cost (sum of squared normalised residuals, no prior) of `state`.
     pub fn cost(
         &self,

@@ -82,6 +82,15 @@ pub struct BandTrack {
     pub status: BandStatus,
     /// Whether its skin touches the floor.
     pub contact: bool,
+    /// Standard deviation of its fitted neutral-axis height (floor units), from the
+    /// body fit ([`BodyModel::height_sigmas`]): one view pins a band's height worst
+    /// where the body runs across the line of sight. `None` where the fit's normal
+    /// matrix cannot be inverted.
+    pub height_sd: Option<f64>,
+    /// Standard deviation of its floor position (floor units) from `height_sd`
+    /// alone: a measured band's point slides along its camera ray with its height.
+    /// `None` for a band the fit placed (interpolated).
+    pub floor_sd: Option<f64>,
 }
 
 /// Everything measured in one frame.
@@ -960,6 +969,11 @@ impl Tracker {
         let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
         let contacts = predict::contacts_within(&heights, CONTACT_TOLERANCE_M);
         let cam = &self.model.camera();
+        let settings = FitSettings {
+            rest: fit.rest,
+            ..body::DEFAULT_FIT
+        };
+        let sigmas = self.model.height_sigmas(&fit.state, observed, &settings);
         let seen = |i: &usize| observed[*i].is_some() && fitted_px[*i].is_some();
         let between = (0..n).find(seen).zip((0..n).rev().find(seen));
         let placed = |i: usize| kept[i] && between.is_some_and(|(a, b)| a <= i && i <= b);
@@ -971,7 +985,8 @@ impl Tracker {
             let j = ((self.model.band_s[i] / predict::SAMPLE_SPACING_M).round() as usize)
                 .min(heights.len() - 1);
             let contact = heights[j] - lowest <= CONTACT_TOLERANCE_M;
-            let (floor, status, pixel) = match (observed[i].map(|o| o.centre), fitted) {
+            let height_sd = sigmas.as_ref().map(|s| s[i]);
+            let (floor, status, pixel, floor_sd) = match (observed[i].map(|o| o.centre), fitted) {
                 (Some(obs), Some(pred)) => {
                     // The measured centre (by coverage: a band lit from one side is
                     // not placed towards its lit edge), less the fit's offset of a
@@ -982,9 +997,17 @@ impl Tracker {
                         colour::covered_centre(frame, &self.table, self.classes[i], obs, radius);
                     let bias = pred - cam.project(&axis).unwrap_or(pred);
                     let at = cam.pixel_to_plane(&(obs - bias), axis.z).unwrap_or(axis);
-                    (at, BandStatus::Detected, obs)
+                    // Along the ray, the floor point moves this far per unit of height.
+                    let ray = at - cam.centre();
+                    let slide = ray.xy().norm() / ray.z.abs().max(1e-9);
+                    (at, BandStatus::Detected, obs, height_sd.map(|h| h * slide))
                 }
-                _ => (axis, BandStatus::Interpolated, fitted.unwrap_or_default()),
+                _ => (
+                    axis,
+                    BandStatus::Interpolated,
+                    fitted.unwrap_or_default(),
+                    None,
+                ),
             };
             sum += floor.coords.xy();
             bands.push(placed(i).then(|| BandTrack {
@@ -992,6 +1015,8 @@ impl Tracker {
                 floor: Point3::from(floor.coords * self.units_per_metre),
                 status,
                 contact,
+                height_sd: height_sd.map(|h| h * self.units_per_metre),
+                floor_sd: floor_sd.map(|h| h * self.units_per_metre),
             }));
         }
         FrameTrack {
