@@ -1194,18 +1194,18 @@ impl BodyModel {
         }
     }
 
-    /// Standard deviation (m) of each band's fitted neutral-axis height at `state`,
-    /// fitted to `observed` with `settings`: the fit's normalised residuals'
-    /// Jacobian `J` there gives the parameters' covariance `(JᵀJ)⁻¹` (the bands'
-    /// errors taken as [`PIXEL_SIGMA`], their shapes' as [`COV_SIGMA`]), carried to
-    /// each band's height through its gradient. `None` where the fit's normal
+    /// Covariance (m²) of each band's fitted neutral-axis point at `state`, fitted to
+    /// `observed` with `settings`: the fit's normalised residuals' Jacobian `J` there
+    /// gives the parameters' covariance `(JᵀJ)⁻¹` (the bands' errors taken as
+    /// [`PIXEL_SIGMA`], their shapes' as [`COV_SIGMA`]), carried to each band's point
+    /// through its Jacobian (forward differences). `None` where the fit's normal
     /// matrix cannot be inverted.
-    pub fn height_sigmas(
+    pub fn band_covariances(
         &self,
         state: &BodyState,
         observed: &[Option<BandObservation>],
         settings: &FitSettings,
-    ) -> Option<Vec<f64>> {
+    ) -> Option<Vec<Matrix3<f64>>> {
         let m = state.params();
         let zero = DVector::zeros(m);
         let mut scratch = self.scratch();
@@ -1213,24 +1213,25 @@ impl BodyModel {
         let j = self.jacobian(state, &zero, observed, settings, &mut scratch, r.len());
         let covariance = (j.transpose() * &j).cholesky()?.inverse();
         let n = self.band_s.len();
-        const STEP: f64 = 1e-6;
-        let mut gradients = DMatrix::zeros(n, m);
+        const STEP: f64 = 1e-7;
+        let here = state.pose(self.geometry);
+        let points: Vec<Point3<f64>> = (0..n).map(|i| self.band_point(&here, i)).collect();
+        let mut gradients = vec![nalgebra::DMatrix::<f64>::zeros(3, m); n];
         for k in 0..m {
             let mut x = zero.clone();
             x[k] = STEP;
-            let up = state.stepped(&x).pose(self.geometry);
-            x[k] = -STEP;
-            let down = state.stepped(&x).pose(self.geometry);
-            for i in 0..n {
-                gradients[(i, k)] =
-                    (self.band_point(&up, i).z - self.band_point(&down, i).z) / (2.0 * STEP);
+            let moved = state.stepped(&x).pose(self.geometry);
+            for (i, g) in gradients.iter_mut().enumerate() {
+                let d = (self.band_point(&moved, i) - points[i]) / STEP;
+                g.set_column(k, &d);
             }
         }
         Some(
-            (0..n)
-                .map(|i| {
-                    let g = gradients.row(i).transpose();
-                    (g.transpose() * &covariance * &g)[(0, 0)].max(0.0).sqrt()
+            gradients
+                .iter()
+                .map(|g| {
+                    let c = g * &covariance * g.transpose();
+                    Matrix3::from_fn(|a, b| c[(a, b)])
                 })
                 .collect(),
         )

@@ -83,7 +83,7 @@ pub struct BandTrack {
     /// Whether its skin touches the floor.
     pub contact: bool,
     /// Standard deviation of its fitted neutral-axis height (floor units), from the
-    /// body fit ([`BodyModel::height_sigmas`]): one view pins a band's height worst
+    /// body fit ([`BodyModel::band_covariances`]): one view pins a band's height worst
     /// where the body runs across the line of sight. `None` where the fit's normal
     /// matrix cannot be inverted.
     pub height_sd: Option<f64>,
@@ -973,7 +973,7 @@ impl Tracker {
             rest: fit.rest,
             ..body::DEFAULT_FIT
         };
-        let sigmas = self.model.height_sigmas(&fit.state, observed, &settings);
+        let covariances = self.model.band_covariances(&fit.state, observed, &settings);
         let seen = |i: &usize| observed[*i].is_some() && fitted_px[*i].is_some();
         let between = (0..n).find(seen).zip((0..n).rev().find(seen));
         let placed = |i: usize| kept[i] && between.is_some_and(|(a, b)| a <= i && i <= b);
@@ -985,7 +985,8 @@ impl Tracker {
             let j = ((self.model.band_s[i] / predict::SAMPLE_SPACING_M).round() as usize)
                 .min(heights.len() - 1);
             let contact = heights[j] - lowest <= CONTACT_TOLERANCE_M;
-            let height_sd = sigmas.as_ref().map(|s| s[i]);
+            let covariance = covariances.as_ref().map(|c| c[i]);
+            let height_sd = covariance.map(|c| c[(2, 2)].max(0.0).sqrt());
             let (floor, status, pixel, floor_sd) = match (observed[i].map(|o| o.centre), fitted) {
                 (Some(obs), Some(pred)) => {
                     // The measured centre (by coverage: a band lit from one side is
