@@ -1209,8 +1209,12 @@ impl BodyModel {
         let m = state.params();
         let zero = DVector::zeros(m);
         let mut scratch = self.scratch();
+        // Leave the hull's warm start as the tracking left it: this only reports, and
+        // the tracking's next fits must not depend on it (see [`reset_warm_start`]).
+        let warm = LAST_BASIS.with(|last| last.get());
         let r = self.residuals(state, &zero, observed, settings, &mut scratch);
         let j = self.jacobian(state, &zero, observed, settings, &mut scratch, r.len());
+        LAST_BASIS.with(|last| last.set(warm));
         let covariance = (j.transpose() * &j).cholesky()?.inverse();
         let n = self.band_s.len();
         const STEP: f64 = 1e-7;
