@@ -40,7 +40,7 @@ pub const TRACK_FILES: [&str; 12] = [
 ];
 
 /// How the bands are placed on the floor, for the summary.
-pub const MAPPING: &str = "each band's centre mapped through the calibrated camera onto the horizontal plane at the height of its neutral axis, that height from the robot's kinematic model fitted to all bands in the frame (at rest on the floor on the facet of its lower convex hull under its centre of mass, or tipping over on its lowest point where the bands demand it (F test), see tracking.tipping_frames; band centres corrected for the visible half of the tube); not through the z = 0 homography";
+pub const MAPPING: &str = "each band's centre mapped through the calibrated camera onto the horizontal plane at the height of its neutral axis, that height from the robot's kinematic model fitted to all bands in the frame (at rest on the floor on the facet of its lower convex hull under its centre of mass, or tipping over on its lowest point where the bands demand it (F test), see tracking.tipping_frames; band centres corrected for the visible half of the tube), then weighed against the fitted body's own axis point there by the inverse of their variances on the floor; not through the z = 0 homography";
 
 /// An observed contact mode leading the next count by less than this share of the
 /// frames is reported as a near tie. Per-frame counts disagree with the truth in 9–34 %

@@ -7,7 +7,7 @@ pub mod motion;
 use std::path::Path;
 use std::sync::mpsc;
 
-use nalgebra::{Point2, Point3, Vector3};
+use nalgebra::{Matrix3, Point2, Point3, Vector3};
 
 use crate::calibration::FloorCalibration;
 use crate::camera::Camera;
@@ -1001,7 +1001,13 @@ impl Tracker {
                     // Along the ray, the floor point moves this far per unit of height.
                     let ray = at - cam.centre();
                     let slide = ray.xy().norm() / ray.z.abs().max(1e-9);
-                    (at, BandStatus::Detected, obs, height_sd.map(|h| h * slide))
+                    let floor = covariance.map_or(at, |c| self.fused(&axis, &at, &c));
+                    (
+                        floor,
+                        BandStatus::Detected,
+                        obs,
+                        height_sd.map(|h| h * slide),
+                    )
                 }
                 _ => (
                     axis,
@@ -1029,6 +1035,35 @@ impl Tracker {
             fit_rms_px: Some(fit.rms_px),
             tipping: fit.rest == Rest::Lowest,
         }
+    }
+
+    /// A measured band's floor point: `measured` (its centre carried along its ray to
+    /// its fitted height) and the fitted body's axis point `axis` (at the same height),
+    /// each weighted by the inverse of its variance on the floor. The fit's is the
+    /// horizontal part of the band point's `covariance` ([`BodyModel::band_covariances`]);
+    /// the measurement's is [`body::PIXEL_SIGMA`] in each image direction carried onto
+    /// the floor (across the ray, and along its slant, stretched by the ray's
+    /// obliquity). The fit pools every band through the body's kinematics, so it
+    /// damps a band's own noise where the body is well pinned (mid-body weights about
+    /// 0.25–0.5 for the measurement on the helical sample), and the band's own
+    /// measurement takes over where the fit is loose (a free end raised: about 0.9).
+    fn fused(
+        &self,
+        axis: &Point3<f64>,
+        measured: &Point3<f64>,
+        covariance: &Matrix3<f64>,
+    ) -> Point3<f64> {
+        let ray = measured - self.model.camera().centre();
+        let metres_per_px = ray.norm() / self.focal_px;
+        let cos = (ray.z.abs() / ray.norm()).max(0.1);
+        let var_fit = covariance[(0, 0)] + covariance[(1, 1)];
+        let var_measured = (body::PIXEL_SIGMA * metres_per_px).powi(2) * (1.0 + 1.0 / (cos * cos));
+        let total = var_fit + var_measured;
+        if total.is_nan() || total <= 0.0 {
+            return *measured;
+        }
+        let w = var_fit / total;
+        axis + (measured - axis) * w
     }
 
     /// Whether `track` was fitted well: within [`RESTART_RMS_PX`], with at most two
@@ -1346,6 +1381,36 @@ mod tests {
             restarts: 0,
             last_attempt: None,
         }
+    }
+
+    /// A measured band's floor point ([`Tracker::fused`]) lies on the segment from the
+    /// fitted axis point to the measured one, nearer the one whose variance is the
+    /// smaller: the measurement's where the fit is loose, the fit's where it is tight,
+    /// halfway where the two are alike.
+    #[test]
+    fn a_floor_point_weighs_the_fit_against_the_measurement() {
+        let tracker = tracker_for(body::tests::model(30.0));
+        let axis = Point3::new(0.1, 0.2, 0.02);
+        let measured = Point3::new(0.104, 0.197, 0.02);
+        // The measurement's variance on the floor, as `fused` takes it.
+        let ray = measured - tracker.model.camera().centre();
+        let cos = ray.z.abs() / ray.norm();
+        let px = body::PIXEL_SIGMA * ray.norm() / tracker.focal_px;
+        let var_measured = px * px * (1.0 + 1.0 / (cos * cos));
+        let share = |var_fit: f64| {
+            let c = Matrix3::from_diagonal(&Vector3::new(var_fit / 2.0, var_fit / 2.0, 1e-6));
+            let p = tracker.fused(&axis, &measured, &c);
+            assert!((p.z - axis.z).abs() < 1e-12, "stays at the fitted height");
+            // On the segment: the same share of the way along x and y.
+            let (wx, wy) = ((p.x - axis.x) / 0.004, (p.y - axis.y) / -0.003);
+            assert!((wx - wy).abs() < 1e-9, "{wx} {wy}");
+            wx
+        };
+        assert!((share(var_measured) - 0.5).abs() < 1e-9);
+        assert!(share(1e4 * var_measured) > 0.999);
+        assert!(share(1e-4 * var_measured) < 0.001);
+        // A fit with no spread leaves the fitted point.
+        assert!(share(0.0).abs() < 1e-12);
     }
 
     /// Every band of `pose` as the image shows it, without noise.
