@@ -224,6 +224,7 @@ fn height_uncertainty_covers_the_truth() -> TestResult {
     let median = sds[sds.len() / 2];
     let band_median = |i: usize| {
         let mut v = per_band[i].clone();
+        assert!(!v.is_empty(), "band {i} never measured");
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };

@@ -457,6 +457,17 @@ pub fn write(dir: &Path, trial: &Trial, context: &ReportContext, summary: &Summa
     Ok(())
 }
 
+/// Decimals that show `value` to `figures` significant figures (at least none): a
+/// standard deviation of 0.004 m reads "0.0040", one of 7.9 mm "7.9".
+fn significant_decimals(value: Option<f64>, figures: i32) -> usize {
+    match value {
+        Some(v) if v.is_finite() && v > 0.0 => {
+            (figures - 1 - v.log10().floor() as i32).max(0) as usize
+        }
+        _ => 0,
+    }
+}
+
 fn fmt_opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("–".into(), |v| format!("{v:.digits$}"))
 }
@@ -524,7 +535,7 @@ pub fn markdown(s: &Summary) -> String {
             .floor_sd_from_height_median
             .iter()
             .enumerate()
-            .map(|(i, sd)| format!("{i}: {}", fmt_opt(*sd, 2)))
+            .map(|(i, sd)| format!("{i}: {}", fmt_opt(*sd, significant_decimals(*sd, 2))))
             .collect::<Vec<_>>()
             .join(", ")
     ));
@@ -1139,6 +1150,17 @@ pub fn snapshot_png(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn uncertainties_read_to_two_significant_figures() {
+        let show = |v: Option<f64>| fmt_opt(v, significant_decimals(v, 2));
+        assert_eq!(show(Some(0.004)), "0.0040");
+        assert_eq!(show(Some(7.9)), "7.9");
+        assert_eq!(show(Some(0.79)), "0.79");
+        assert_eq!(show(Some(12.3)), "12");
+        assert_eq!(show(None), "–");
+        assert_eq!(show(Some(0.0)), "0");
+    }
 
     fn contacts(histogram: &[(usize, usize)]) -> ContactsSummary {
         let counts: Vec<usize> = histogram

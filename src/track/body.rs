@@ -1198,8 +1198,10 @@ impl BodyModel {
     /// `observed` with `settings`: the fit's normalised residuals' Jacobian `J` there
     /// gives the parameters' covariance `(JᵀJ)⁻¹` (the bands' errors taken as
     /// [`PIXEL_SIGMA`], their shapes' as [`COV_SIGMA`]), carried to each band's point
-    /// through its Jacobian (forward differences). `None` where the fit's normal
-    /// matrix cannot be inverted.
+    /// through its Jacobian (forward differences). The Jacobian holds the fit's weak
+    /// prior towards its start as well ([`FitSettings::prior_scale`]), so a direction
+    /// nothing in the image pins is capped at the prior's spread, and the normal
+    /// matrix is singular only where something is not a number (then `None`).
     pub fn band_covariances(
         &self,
         state: &BodyState,
@@ -1220,7 +1222,7 @@ impl BodyModel {
         const STEP: f64 = 1e-7;
         let here = state.pose(self.geometry);
         let points: Vec<Point3<f64>> = (0..n).map(|i| self.band_point(&here, i)).collect();
-        let mut gradients = vec![nalgebra::DMatrix::<f64>::zeros(3, m); n];
+        let mut gradients = vec![DMatrix::<f64>::zeros(3, m); n];
         for k in 0..m {
             let mut x = zero.clone();
             x[k] = STEP;

@@ -7,7 +7,7 @@ pub mod motion;
 use std::path::Path;
 use std::sync::mpsc;
 
-use nalgebra::{Matrix3, Point2, Point3, Vector3};
+use nalgebra::{Matrix3, Point2, Point3, Vector2, Vector3};
 
 use crate::calibration::FloorCalibration;
 use crate::camera::Camera;
@@ -87,9 +87,10 @@ pub struct BandTrack {
     /// where the body runs across the line of sight. `None` where the fit's normal
     /// matrix cannot be inverted.
     pub height_sd: Option<f64>,
-    /// Standard deviation of its floor position (floor units) from `height_sd`
-    /// alone: a measured band's point slides along its camera ray with its height.
-    /// `None` for a band the fit placed (interpolated).
+    /// Standard deviation (floor units) that `height_sd` alone gives the band's
+    /// measured point, which slides along its camera ray with the height (the point
+    /// before it is weighed against the fit's, [`Tracker::fused`]). `None` for a band
+    /// the fit placed (interpolated).
     pub floor_sd: Option<f64>,
 }
 
@@ -969,9 +970,9 @@ impl Tracker {
         let lowest = heights.iter().copied().fold(f64::INFINITY, f64::min);
         let contacts = predict::contacts_within(&heights, CONTACT_TOLERANCE_M);
         let cam = &self.model.camera();
-        let settings = FitSettings {
-            rest: fit.rest,
-            ..body::DEFAULT_FIT
+        let settings = match fit.rest {
+            Rest::Lowest => TIPPING_FIT,
+            Rest::Facet => body::DEFAULT_FIT,
         };
         let covariances = self.model.band_covariances(&fit.state, observed, &settings);
         let seen = |i: &usize| observed[*i].is_some() && fitted_px[*i].is_some();
@@ -986,7 +987,10 @@ impl Tracker {
                 .min(heights.len() - 1);
             let contact = heights[j] - lowest <= CONTACT_TOLERANCE_M;
             let covariance = covariances.as_ref().map(|c| c[i]);
-            let height_sd = covariance.map(|c| c[(2, 2)].max(0.0).sqrt());
+            let height_sd = covariance
+                .map(|c| c[(2, 2)])
+                .filter(|v| v.is_finite() && *v >= 0.0)
+                .map(f64::sqrt);
             let (floor, status, pixel, floor_sd) = match (observed[i].map(|o| o.centre), fitted) {
                 (Some(obs), Some(pred)) => {
                     // The measured centre (by coverage: a band lit from one side is
@@ -998,10 +1002,12 @@ impl Tracker {
                         colour::covered_centre(frame, &self.table, self.classes[i], obs, radius);
                     let bias = pred - cam.project(&axis).unwrap_or(pred);
                     let at = cam.pixel_to_plane(&(obs - bias), axis.z).unwrap_or(axis);
-                    // Along the ray, the floor point moves this far per unit of height.
+                    // Along the ray, the measured point moves this far per unit of height.
                     let ray = at - cam.centre();
                     let slide = ray.xy().norm() / ray.z.abs().max(1e-9);
-                    let floor = covariance.map_or(at, |c| self.fused(&axis, &at, &c));
+                    let floor = covariance
+                        .and_then(|c| self.fused(&(obs - bias), &axis, &c))
+                        .unwrap_or(at);
                     (
                         floor,
                         BandStatus::Detected,
@@ -1037,33 +1043,44 @@ impl Tracker {
         }
     }
 
-    /// A measured band's floor point: `measured` (its centre carried along its ray to
-    /// its fitted height) and the fitted body's axis point `axis` (at the same height),
-    /// each weighted by the inverse of its variance on the floor. The fit's is the
-    /// horizontal part of the band point's `covariance` ([`BodyModel::band_covariances`]);
-    /// the measurement's is [`body::PIXEL_SIGMA`] in each image direction carried onto
-    /// the floor (across the ray, and along its slant, stretched by the ray's
-    /// obliquity). The fit pools every band through the body's kinematics, so it
-    /// damps a band's own noise where the body is well pinned (mid-body weights about
-    /// 0.25–0.5 for the measurement on the helical sample), and the band's own
-    /// measurement takes over where the fit is loose (a free end raised: about 0.9).
+    /// A measured band's floor point, from the `pixel` it is measured at (less the
+    /// fit's offset of a visible centre from its axis) and the fitted body's `axis`
+    /// point with its `covariance` ([`BodyModel::band_covariances`]): the pixel's
+    /// point on the plane of the fitted height and the axis point, each weighted by
+    /// the inverse of its variance on that plane. The measurement's is
+    /// [`body::PIXEL_SIGMA`] in each image direction carried through the camera onto
+    /// the plane; the fit's is the horizontal part of `covariance`. An empirical
+    /// choice as much as a derived one: the fit already holds this band's
+    /// measurement, so the two are not independent, and both sit at the fitted
+    /// height, whose error slides both along the line of sight. Measured on the
+    /// synthetic trials, it damps a band's own noise mid-body and leaves the raised
+    /// ends much as measured; the fit's variance given the height (`Σxy −
+    /// Σxz·Σzx/Σzz`, which leaves out that shared slide) damped the mid-body more and
+    /// made the raised head worse (README, step 4). `None` where the pixel does not
+    /// reach the plane.
     fn fused(
         &self,
+        pixel: &Point2<f64>,
         axis: &Point3<f64>,
-        measured: &Point3<f64>,
         covariance: &Matrix3<f64>,
-    ) -> Point3<f64> {
-        let ray = measured - self.model.camera().centre();
-        let metres_per_px = ray.norm() / self.focal_px;
-        let cos = (ray.z.abs() / ray.norm()).max(0.1);
+    ) -> Option<Point3<f64>> {
+        let cam = self.model.camera();
+        let measured = cam.pixel_to_plane(pixel, axis.z)?;
+        let var_measured: f64 = [Vector2::x(), Vector2::y()]
+            .iter()
+            .filter_map(|d| cam.pixel_to_plane(&(pixel + d * body::PIXEL_SIGMA), axis.z))
+            .map(|p| (p - measured).xy().norm_squared())
+            .sum();
         let var_fit = covariance[(0, 0)] + covariance[(1, 1)];
-        let var_measured = (body::PIXEL_SIGMA * metres_per_px).powi(2) * (1.0 + 1.0 / (cos * cos));
-        let total = var_fit + var_measured;
-        if total.is_nan() || total <= 0.0 {
-            return *measured;
+        let total = var_fit.max(0.0) + var_measured;
+        // A spread that is not a number leaves the measured point (`f64::max` would
+        // take a NaN for 0, the fit's point).
+        if !var_fit.is_finite() || !total.is_finite() || total <= 0.0 {
+            return Some(measured);
         }
-        let w = var_fit / total;
-        axis + (measured - axis) * w
+        let var_fit = var_fit.max(0.0);
+        let w = (var_fit / total).clamp(0.0, 1.0);
+        Some(axis + (measured - axis) * w)
     }
 
     /// Whether `track` was fitted well: within [`RESTART_RMS_PX`], with at most two
@@ -1389,28 +1406,38 @@ mod tests {
     /// halfway where the two are alike.
     #[test]
     fn a_floor_point_weighs_the_fit_against_the_measurement() {
-        let tracker = tracker_for(body::tests::model(30.0));
-        let axis = Point3::new(0.1, 0.2, 0.02);
-        let measured = Point3::new(0.104, 0.197, 0.02);
-        // The measurement's variance on the floor, as `fused` takes it.
-        let ray = measured - tracker.model.camera().centre();
-        let cos = ray.z.abs() / ray.norm();
-        let px = body::PIXEL_SIGMA * ray.norm() / tracker.focal_px;
-        let var_measured = px * px * (1.0 + 1.0 / (cos * cos));
+        // Straight down, a pixel's error of σ moves its point on the plane at height z
+        // by σ·(H − z)/f, the same in both directions: the measurement's variance
+        // there, worked out apart from `fused`.
+        let tracker = tracker_for(body::tests::model(0.0));
+        let cam = tracker.model.camera();
+        let z = 0.02;
+        let pixel = Point2::new(cam.k[(0, 2)], cam.k[(1, 2)]);
+        let measured = cam.pixel_to_plane(&pixel, z).expect("on the plane");
+        let metres = body::PIXEL_SIGMA * (cam.centre().z - z) / cam.k[(0, 0)];
+        let var_measured = 2.0 * metres * metres;
+        let axis = measured + Vector3::new(-0.004, 0.003, 0.0);
         let share = |var_fit: f64| {
             let c = Matrix3::from_diagonal(&Vector3::new(var_fit / 2.0, var_fit / 2.0, 1e-6));
-            let p = tracker.fused(&axis, &measured, &c);
-            assert!((p.z - axis.z).abs() < 1e-12, "stays at the fitted height");
+            let p = tracker.fused(&pixel, &axis, &c).expect("on the plane");
+            assert!((p.z - z).abs() < 1e-12, "stays at the fitted height");
             // On the segment: the same share of the way along x and y.
             let (wx, wy) = ((p.x - axis.x) / 0.004, (p.y - axis.y) / -0.003);
-            assert!((wx - wy).abs() < 1e-9, "{wx} {wy}");
+            assert!((wx - wy).abs() < 1e-6, "{wx} {wy}");
             wx
         };
-        assert!((share(var_measured) - 0.5).abs() < 1e-9);
+        assert!(
+            (share(var_measured) - 0.5).abs() < 1e-6,
+            "{}",
+            share(var_measured)
+        );
         assert!(share(1e4 * var_measured) > 0.999);
         assert!(share(1e-4 * var_measured) < 0.001);
-        // A fit with no spread leaves the fitted point.
+        // A fit with no spread leaves the fitted point; one whose spread is not a
+        // number leaves the measured point.
         assert!(share(0.0).abs() < 1e-12);
+        let unknown = Matrix3::from_element(f64::NAN);
+        assert_eq!(tracker.fused(&pixel, &axis, &unknown), Some(measured));
     }
 
     /// Every band of `pose` as the image shows it, without noise.
