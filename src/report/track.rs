@@ -163,9 +163,9 @@ pub struct TrackingSummary {
     /// only) rather than at rest on the facet of its hull under its centre of mass.
     pub tipping_frames: usize,
     /// Per band, the median over the frames it was measured in of the standard
-    /// deviation its fitted height gives its floor position (floor units; see
-    /// `tracks.csv`): large where one view pins the height badly, a raised part of
-    /// the body running across the line of sight. Image noise is not in it.
+    /// deviation its fitted height gives its measured floor point (floor units;
+    /// `BandTrack::floor_sd`): large where one view pins the height badly, a raised
+    /// part of the body running across the line of sight. Image noise is not in it.
     pub floor_sd_from_height_median: Vec<Option<f64>>,
     /// How image points become floor points.
     pub mapping: &'static str,

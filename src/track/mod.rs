@@ -1005,9 +1005,8 @@ impl Tracker {
                     // Along the ray, the measured point moves this far per unit of height.
                     let ray = at - cam.centre();
                     let slide = ray.xy().norm() / ray.z.abs().max(1e-9);
-                    let floor = covariance
-                        .and_then(|c| self.fused(&(obs - bias), &axis, &c))
-                        .unwrap_or(at);
+                    let floor =
+                        covariance.map_or(at, |c| self.fused(&(obs - bias), &at, &axis, &c));
                     (
                         floor,
                         BandStatus::Detected,
@@ -1044,9 +1043,9 @@ impl Tracker {
     }
 
     /// A measured band's floor point, from the `pixel` it is measured at (less the
-    /// fit's offset of a visible centre from its axis) and the fitted body's `axis`
-    /// point with its `covariance` ([`BodyModel::band_covariances`]): the pixel's
-    /// point on the plane of the fitted height and the axis point, each weighted by
+    /// fit's offset of a visible centre from its axis), that pixel's point `measured`
+    /// on the plane of the fitted height, and the fitted body's `axis` point with its
+    /// `covariance` ([`BodyModel::band_covariances`]): the two points each weighted by
     /// the inverse of its variance on that plane. The measurement's is
     /// [`body::PIXEL_SIGMA`] in each image direction carried through the camera onto
     /// the plane; the fit's is the horizontal part of `covariance`. An empirical
@@ -1056,31 +1055,30 @@ impl Tracker {
     /// synthetic trials, it damps a band's own noise mid-body and leaves the raised
     /// ends much as measured; the fit's variance given the height (`Σxy −
     /// Σxz·Σzx/Σzz`, which leaves out that shared slide) damped the mid-body more and
-    /// made the raised head worse (README, step 4). `None` where the pixel does not
-    /// reach the plane.
+    /// made the raised head worse (README, step 4).
     fn fused(
         &self,
         pixel: &Point2<f64>,
+        measured: &Point3<f64>,
         axis: &Point3<f64>,
         covariance: &Matrix3<f64>,
-    ) -> Option<Point3<f64>> {
+    ) -> Point3<f64> {
         let cam = self.model.camera();
-        let measured = cam.pixel_to_plane(pixel, axis.z)?;
         let var_measured: f64 = [Vector2::x(), Vector2::y()]
             .iter()
             .filter_map(|d| cam.pixel_to_plane(&(pixel + d * body::PIXEL_SIGMA), axis.z))
-            .map(|p| (p - measured).xy().norm_squared())
+            .map(|p| (p - *measured).xy().norm_squared())
             .sum();
         let var_fit = covariance[(0, 0)] + covariance[(1, 1)];
         let total = var_fit.max(0.0) + var_measured;
         // A spread that is not a number leaves the measured point (`f64::max` would
         // take a NaN for 0, the fit's point).
         if !var_fit.is_finite() || !total.is_finite() || total <= 0.0 {
-            return Some(measured);
+            return *measured;
         }
         let var_fit = var_fit.max(0.0);
         let w = (var_fit / total).clamp(0.0, 1.0);
-        Some(axis + (measured - axis) * w)
+        axis + (measured - axis) * w
     }
 
     /// Whether `track` was fitted well: within [`RESTART_RMS_PX`], with at most two
@@ -1419,7 +1417,7 @@ mod tests {
         let axis = measured + Vector3::new(-0.004, 0.003, 0.0);
         let share = |var_fit: f64| {
             let c = Matrix3::from_diagonal(&Vector3::new(var_fit / 2.0, var_fit / 2.0, 1e-6));
-            let p = tracker.fused(&pixel, &axis, &c).expect("on the plane");
+            let p = tracker.fused(&pixel, &measured, &axis, &c);
             assert!((p.z - z).abs() < 1e-12, "stays at the fitted height");
             // On the segment: the same share of the way along x and y.
             let (wx, wy) = ((p.x - axis.x) / 0.004, (p.y - axis.y) / -0.003);
@@ -1437,7 +1435,7 @@ mod tests {
         // number leaves the measured point.
         assert!(share(0.0).abs() < 1e-12);
         let unknown = Matrix3::from_element(f64::NAN);
-        assert_eq!(tracker.fused(&pixel, &axis, &unknown), Some(measured));
+        assert_eq!(tracker.fused(&pixel, &measured, &axis, &unknown), measured);
     }
 
     /// Every band of `pose` as the image shows it, without noise.
