@@ -8,7 +8,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{commit_temporary, temporary_path, write_atomic, write_error};
+use super::{write_atomic, write_error};
 use crate::error::Result;
 use crate::model::ModelResult;
 
@@ -23,21 +23,31 @@ pub trait Chart {
 }
 
 /// Draws `chart` into `<stem>.png` and `<stem>.svg` in `dir`.
+///
+/// The PNG is drawn into memory and encoded as plotters' own encoder does (fast
+/// deflate, adaptive filters: the same bytes), then written like every other report
+/// file: to a temporary file, synced, renamed.
 pub fn render(chart: &impl Chart, dir: &Path, stem: &str, size: (u32, u32)) -> Result<()> {
     let png = dir.join(format!("{stem}.png"));
-    let tmp = temporary_path(&png);
+    let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
-        let root = BitMapBackend::new(&tmp, size).into_drawing_area();
-        let drawn = root
-            .fill(&WHITE)
+        let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
+        root.fill(&WHITE)
             .and_then(|_| chart.draw(&root))
-            .and_then(|_| root.present());
-        if let Err(e) = drawn {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(write_error(&png, e));
-        }
+            .and_then(|_| root.present())
+            .map_err(|e| write_error(&png, e))?;
     }
-    commit_temporary(&tmp, &png)?;
+    write_atomic(&png, |w| {
+        let mut encoder = png::Encoder::new(w, size.0, size.1);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.set_compression(png::Compression::Fast);
+        encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+        encoder
+            .write_header()
+            .and_then(|mut writer| writer.write_image_data(&pixels))
+            .map_err(std::io::Error::other)
+    })?;
 
     let svg_path = dir.join(format!("{stem}.svg"));
     let mut svg = String::new();

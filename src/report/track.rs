@@ -373,6 +373,49 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
 
 /// Writes the report folder (all but the overlay, which streams during tracking).
 pub fn write(dir: &Path, trial: &Trial, context: &ReportContext, summary: &Summary) -> Result<()> {
+    let units = context.layout.units.symbol();
+    // The trajectory chart, the costliest file, is drawn on a second thread while
+    // the tables and the other two charts are written (the decoder is done by now,
+    // so the second core is free).
+    std::thread::scope(|scope| {
+        let trajectory = scope.spawn(|| {
+            render(
+                &TrajectoryChart {
+                    trial,
+                    layout: context.layout,
+                    units,
+                },
+                dir,
+                "trajectory",
+                (1000, 800),
+            )
+        });
+        let rest = write_tables(dir, trial, summary).and_then(|()| {
+            render(
+                &VelocityChart { trial, units },
+                dir,
+                "velocity",
+                (1000, 500),
+            )?;
+            render(
+                &ContactsChart {
+                    trial,
+                    prediction: context.prediction,
+                },
+                dir,
+                "contacts",
+                (1000, 450),
+            )
+        });
+        let trajectory = trajectory
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        rest.and(trajectory)
+    })
+}
+
+/// `tracks.csv`, `body.csv`, `contacts.csv`, `summary.json` and `summary.md`.
+fn write_tables(dir: &Path, trial: &Trial, summary: &Summary) -> Result<()> {
     write_atomic(&dir.join("tracks.csv"), |w| {
         writeln!(w, "frame,time_s,marker,u_px,v_px,x,y,status")?;
         for f in &trial.frames {
@@ -428,32 +471,6 @@ pub fn write(dir: &Path, trial: &Trial, context: &ReportContext, summary: &Summa
     write_atomic(&dir.join("summary.json"), |w| writeln!(w, "{json}"))?;
     let md = markdown(summary);
     write_atomic(&dir.join("summary.md"), |w| w.write_all(md.as_bytes()))?;
-    let units = context.layout.units.symbol();
-    render(
-        &TrajectoryChart {
-            trial,
-            layout: context.layout,
-            units,
-        },
-        dir,
-        "trajectory",
-        (1000, 800),
-    )?;
-    render(
-        &VelocityChart { trial, units },
-        dir,
-        "velocity",
-        (1000, 500),
-    )?;
-    render(
-        &ContactsChart {
-            trial,
-            prediction: context.prediction,
-        },
-        dir,
-        "contacts",
-        (1000, 450),
-    )?;
     Ok(())
 }
 
