@@ -44,10 +44,14 @@ pub const BRIGHTNESS_FACTOR: f64 = 4.0;
 /// Classes in a [`ColourTable`].
 pub const NONE: u8 = 0;
 
+/// Entries of the lookup table: 32 levels of each channel.
+const TABLE_LEN: usize = 1 << 15;
+
 /// Band-colour classes of every quantised sRGB colour.
 #[derive(Clone)]
 pub struct ColourTable {
-    table: Vec<u8>,
+    /// The class of each 5-bit-per-channel colour, indexed `r << 10 | g << 5 | b`.
+    table: Box<[u8; TABLE_LEN]>,
     /// Each class's colour less its grey, as a unit vector (RGB): the direction
     /// of [`ColourTable::tint`].
     tints: Vec<[f64; 3]>,
@@ -93,7 +97,7 @@ impl ColourTable {
     /// A table for `colours`: class `k + 1` is `colours[k]`; a colour in two cones
     /// gets the one it matches best.
     pub fn new(colours: &[Rgb]) -> ColourTable {
-        let mut table = vec![NONE; 1 << 15];
+        let mut table = Box::new([NONE; TABLE_LEN]);
         for (index, slot) in table.iter_mut().enumerate() {
             let level = |shift: usize| ((index >> shift) & 31) as f64 * 8.0 + 3.5;
             let rgb = [level(10), level(5), level(0)];
@@ -142,9 +146,17 @@ impl ColourTable {
     /// The class of a BGR pixel.
     #[inline]
     pub fn class_bgr(&self, bgr: &[u8]) -> u8 {
-        let index =
-            ((bgr[2] as usize >> 3) << 10) | ((bgr[1] as usize >> 3) << 5) | (bgr[0] as usize >> 3);
-        self.table[index]
+        self.class_of(
+            bgr[2] as usize >> 3,
+            bgr[1] as usize >> 3,
+            bgr[0] as usize >> 3,
+        )
+    }
+
+    /// The class of a colour of 5-bit levels `(r, g, b)` (each below 32).
+    #[inline]
+    fn class_of(&self, r: usize, g: usize, b: usize) -> u8 {
+        self.table[((r << 10) | (g << 5) | b) & (TABLE_LEN - 1)]
     }
 
     /// Share of `frame`'s pixels of class `class`.
@@ -221,12 +233,11 @@ pub fn find_candidates_in(
             .zip(bottom.chunks_exact(6))
             .zip(out.iter_mut())
         {
-            let (a, b) = (<&[u8; 6]>::try_from(a), <&[u8; 6]>::try_from(b));
-            let (Ok(a), Ok(b)) = (a, b) else { continue };
-            let mean = |c: usize| {
-                ((a[c] as u32 + a[c + 3] as u32 + b[c] as u32 + b[c + 3] as u32) / 4) as u8
+            // The 5-bit level of the mean of the four pixels: (sum / 4) >> 3.
+            let level = |c: usize| {
+                (a[c] as usize + a[c + 3] as usize + b[c] as usize + b[c + 3] as usize) >> 5
             };
-            *cell = table.class_bgr(&[mean(0), mean(1), mean(2)]);
+            *cell = table.class_of(level(2), level(1), level(0));
         }
     }
     let mut label = vec![u32::MAX; rw * rh];
@@ -271,6 +282,36 @@ pub fn find_candidates_in(
     found
 }
 
+/// The pixels `u` in `lo..=hi` of a row `dv2` (squared) from a disc's centre row that
+/// lie in the disc about `cx` of squared radius `r2`: `(u − cx)² + dv2 ≤ r2`, decided
+/// by that very expression (the square root only guesses the ends). `None` if none.
+fn disc_row(cx: f64, dv2: f64, r2: f64, lo: i64, hi: i64) -> Option<(i64, i64)> {
+    let inside = |u: i64| {
+        let du = u as f64 - cx;
+        // Not outside: as the disc's test `du² + dv² > r²` decides, NaN included.
+        (du * du + dv2).partial_cmp(&r2) != Some(std::cmp::Ordering::Greater)
+    };
+    if lo > hi {
+        return None;
+    }
+    let reach = (r2 - dv2).max(0.0).sqrt();
+    let mut first = ((cx - reach).ceil() as i64).clamp(lo, hi);
+    let mut last = ((cx + reach).floor() as i64).clamp(lo, hi);
+    while first > lo && inside(first - 1) {
+        first -= 1;
+    }
+    while first <= last && !inside(first) {
+        first += 1;
+    }
+    while last < hi && inside(last + 1) {
+        last += 1;
+    }
+    while last >= first && !inside(last) {
+        last -= 1;
+    }
+    (first <= last).then_some((first, last))
+}
+
 /// A band's centre found near a prediction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Refined {
@@ -313,14 +354,14 @@ pub fn refine_centre(
         let (mut suu, mut suv, mut svv) = (0.0, 0.0, 0.0);
         for v in v0..=v1 {
             let dv = v as f64 - centre.y;
+            let Some((first, last)) = disc_row(centre.x, dv * dv, r2, u0, u1) else {
+                continue;
+            };
             let row = (v * w) as usize;
-            for u in u0..=u1 {
+            let pixels = &frame.bgr[(row + first as usize) * 3..(row + last as usize + 1) * 3];
+            for (u, bgr) in (first..=last).zip(pixels.chunks_exact(3)) {
                 let du = u as f64 - centre.x;
-                if du * du + dv * dv > r2 {
-                    continue;
-                }
-                let p = (row + u as usize) * 3;
-                if table.class_bgr(&frame.bgr[p..p + 3]) == class {
+                if table.class_bgr(bgr) == class {
                     n += 1;
                     su += du;
                     sv += dv;
@@ -507,6 +548,35 @@ pub fn covered_centre(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `disc_row` gives exactly the pixels the disc's own test takes, row by row,
+    /// for centres on and off pixel centres, radii on the grid, and rows clipped by
+    /// the window or outside it.
+    #[test]
+    fn disc_rows_hold_exactly_the_pixels_inside() {
+        let mut checked = 0;
+        for &cx in &[10.0, 10.5, 10.25, 9.999_999, -3.0, 40.0] {
+            for &radius in &[0.0, 0.5, 1.0, 3.0, 4.0, 7.3] {
+                let r2: f64 = radius * radius;
+                for dv in -9..=9 {
+                    let dv2 = f64::from(dv) * f64::from(dv) + 0.25;
+                    for &(lo, hi) in &[(0, 30), (8, 12), (11, 11), (12, 8), (-5, 50)] {
+                        let brute: Vec<i64> = (lo..=hi)
+                            .filter(|&u| {
+                                let du = u as f64 - cx;
+                                du * du + dv2 <= r2
+                            })
+                            .collect();
+                        let span = disc_row(cx, dv2, r2, lo, hi);
+                        let got: Vec<i64> = span.map_or(vec![], |(a, b)| (a..=b).collect());
+                        assert_eq!(got, brute, "cx {cx} r {radius} dv2 {dv2} lo {lo} hi {hi}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(checked, 6 * 6 * 19 * 5);
+    }
 
     const YELLOW: Rgb = Rgb([242, 194, 0]);
     const RED: Rgb = Rgb([216, 30, 30]);
