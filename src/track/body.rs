@@ -62,6 +62,29 @@ const HELD_PX2: f64 = 1e-6;
 /// Variance a pixel's footprint adds to a blob's (px²).
 const PIXEL_VARIANCE: f64 = 1.0 / 12.0;
 
+/// How far a band's axis point may move along its line of sight from one frame to the
+/// next, one standard deviation (m): see [`DepthPrior`].
+pub const DEPTH_PRIOR_SIGMA_M: f64 = 0.05;
+
+/// A prior on each band's depth: its axis point's distance along its line of sight
+/// from where it was in the last frame, `(d̂ · (p − p_last)) / σ` for every band, seen
+/// or not, with `d̂` the unit direction from the camera to `p_last` and σ
+/// [`DEPTH_PRIOR_SIGMA_M`].
+///
+/// A single view fixes a band's place across its line of sight to a fraction of a
+/// pixel but along it only through the body's shape and the floor, and a body
+/// tipping over (on its lowest point only) or a band left out frees it more: the fit
+/// then slides stretches towards or away from the camera by centimetres between
+/// frames (README, "How it works", step 3). The prior holds what the image does not,
+/// and leaves what it does (the motion across the line of sight) to the image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthPrior {
+    /// Each band's axis point in the last frame (m).
+    points: Vec<Point3<f64>>,
+    /// Unit direction from the camera to each of them.
+    sights: Vec<Vector3<f64>>,
+}
+
 /// A band as the camera sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Appearance {
@@ -589,6 +612,8 @@ pub struct BodyModel {
     /// only where used: each band's paint middle and the two ends; `floor_s`; each
     /// band's centre.
     stations: [AxisStations; 3],
+    /// The depth prior every fit includes while it is set ([`BodyModel::hold_depths`]).
+    depth_prior: std::cell::RefCell<Option<DepthPrior>>,
 }
 
 /// What one fit keeps across its evaluations of [`BodyModel::residuals`]: a copy of
@@ -622,6 +647,7 @@ impl BodyModel {
             .collect();
         BodyModel {
             stations: [&bands, &floor_s, &band_s].map(|s| AxisStations::new(geometry, s)),
+            depth_prior: std::cell::RefCell::new(None),
             eye: camera.centre(),
             geometry,
             band_s,
@@ -635,6 +661,23 @@ impl BodyModel {
                 })
                 .collect(),
         }
+    }
+
+    /// Runs `work` with every fit in it held to the band depths of `last` (the last
+    /// frame's body) by a [`DepthPrior`]; without one, as it is.
+    pub fn hold_depths<T>(&self, last: Option<&BodyState>, work: impl FnOnce() -> T) -> T {
+        let prior = last.map(|state| {
+            let pose = state.pose(self.geometry);
+            let points: Vec<Point3<f64>> = (0..self.band_s.len())
+                .map(|i| self.band_point(&pose, i))
+                .collect();
+            let sights = points.iter().map(|p| (p - self.eye).normalize()).collect();
+            DepthPrior { points, sights }
+        });
+        let before = self.depth_prior.replace(prior);
+        let out = work();
+        self.depth_prior.replace(before);
+        out
     }
 
     /// The calibrated camera, in metres.
@@ -892,6 +935,12 @@ impl BodyModel {
                 r.push((z - self.geometry.radius) / sigma);
             }
         }
+        if let Some(prior) = &*self.depth_prior.borrow() {
+            centres_at.points(&state.joints, base, centres);
+            for ((centre, last), sight) in centres.iter().zip(&prior.points).zip(&prior.sights) {
+                r.push(sight.dot(&(centre.0 - last)) / DEPTH_PRIOR_SIGMA_M);
+            }
+        }
         if settings.floor {
             floor_at.points(&state.joints, base, floor);
             let last = self.floor_s.len().saturating_sub(1);
@@ -1063,6 +1112,17 @@ impl BodyModel {
             for i in (0..nb).filter(|&i| observed[i].is_some()) {
                 for k in 0..columns {
                     jac[(row, k)] = moved[i * columns + k].0.z / sigma;
+                }
+                row += 1;
+            }
+        }
+        if let Some(prior) = &*self.depth_prior.borrow() {
+            centres_at.points(&state.joints, base, centres);
+            centres_at.derivatives(&state.joints, base, &twists, centres, moved);
+            for (i, sight) in prior.sights.iter().enumerate() {
+                for k in 0..columns {
+                    jac[(row, k)] =
+                        sight.dot(&moved[i * columns + k].0.coords) / DEPTH_PRIOR_SIGMA_M;
                 }
                 row += 1;
             }
@@ -1774,6 +1834,52 @@ pub(crate) mod tests {
         );
     }
 
+    /// While held, every fit's residuals carry one row per band, seen or not: the
+    /// band's move along its line of sight from the held body, over σ; after, none.
+    #[test]
+    fn held_depths_add_a_row_per_band_and_let_go_after() {
+        let (model, truth, pose) = resting_truth(30.0);
+        let observed: Vec<Option<BandObservation>> = (0..13)
+            .map(|i| {
+                let a = model.appearance(&pose, i)?;
+                Some(BandObservation {
+                    centre: a.centre,
+                    cov: None,
+                })
+                .filter(|_| i % 4 != 0)
+            })
+            .collect();
+        let x = DVector::zeros(truth.params());
+        let rows = || {
+            model
+                .residuals(&truth, &x, &observed, &HELD, &mut model.scratch())
+                .len()
+        };
+        let free = rows();
+        // Held to the same body moved 3 cm straight up: each band's row is its
+        // sight line's share of that move (downwards for the body as it is), over σ.
+        let mut above = truth.clone();
+        above.position.z += 0.03;
+        let r = model.hold_depths(Some(&above), || {
+            assert_eq!(rows(), free + 13, "one row per band while held");
+            model.residuals(&truth, &x, &observed, &HELD, &mut model.scratch())
+        });
+        assert_eq!(rows(), free, "no prior rows once let go");
+        let eye = model.camera().centre();
+        let lifted = above.pose(model.geometry);
+        let rows_at = free - x.len() - 4 - model.floor_s.len() - 1;
+        for i in 0..13 {
+            let last = model.band_point(&lifted, i);
+            let sight = (last - eye).normalize();
+            let expected = sight.dot(&Vector3::new(0.0, 0.0, -0.03)) / DEPTH_PRIOR_SIGMA_M;
+            let got = r[rows_at + i];
+            assert!(
+                (got - expected).abs() < 1e-9,
+                "band {i}: row {got}, expected {expected}"
+            );
+        }
+    }
+
     #[test]
     fn the_jacobian_is_the_residuals_derivatives() {
         // The Jacobian in closed form against central differences of the residuals
@@ -1808,55 +1914,64 @@ pub(crate) mod tests {
                 rest: Rest::Lowest,
                 ..FitSettings::default()
             };
-            for settings in [
-                FitSettings::default(),
-                FitSettings::from_scratch(),
-                HELD,
-                lowest,
-            ] {
-                let eval = |x: &DVector<f64>| {
-                    model.residuals(
-                        &start.stepped(x),
-                        x,
-                        &observed,
-                        &settings,
-                        &mut model.scratch(),
-                    )
-                };
-                let r0 = eval(&x);
-                let analytic = model.jacobian(
-                    &start.stepped(&x),
-                    &x,
-                    &observed,
-                    &settings,
-                    &mut model.scratch(),
-                    r0.len(),
-                );
-                let floor_active = settings.floor
-                    && r0
-                        .iter()
-                        .skip(r0.len() - m - start.joints.len() - 30)
-                        .take(29)
-                        .any(|&v| v < 0.0);
-                assert!(r0[r0.len() - m - 1] > 0.0, "the bend's bound not active");
-                assert!(
-                    !settings.floor || floor_active,
-                    "no floor constraint active"
-                );
-                for k in 0..m {
-                    let h = if k + 6 < m { 1e-6 } else { 1e-5 };
-                    let (mut up, mut down) = (x.clone(), x.clone());
-                    up[k] += h;
-                    down[k] -= h;
-                    let numeric = (eval(&up) - eval(&down)) / (2.0 * h);
-                    let column = analytic.column(k);
-                    let scale = numeric.abs().max().max(1.0);
-                    let worst = (&numeric - column).abs().max();
-                    assert!(
-                        worst < 1e-4 * scale,
-                        "tilt {tilt}, {settings:?}, parameter {k}: off by {worst} of {scale}"
-                    );
-                }
+            // Free, and held to depths the body is a few centimetres from (the
+            // depth prior's rows active).
+            let mut held_to = truth.clone();
+            held_to.position += Vector3::new(0.01, -0.02, 0.03);
+            for held in [None, Some(&held_to)] {
+                model.hold_depths(held, || {
+                    for settings in [
+                        FitSettings::default(),
+                        FitSettings::from_scratch(),
+                        HELD,
+                        lowest,
+                    ] {
+                        let eval = |x: &DVector<f64>| {
+                            model.residuals(
+                                &start.stepped(x),
+                                x,
+                                &observed,
+                                &settings,
+                                &mut model.scratch(),
+                            )
+                        };
+                        let r0 = eval(&x);
+                        let analytic = model.jacobian(
+                            &start.stepped(&x),
+                            &x,
+                            &observed,
+                            &settings,
+                            &mut model.scratch(),
+                            r0.len(),
+                        );
+                        let floor_active = settings.floor
+                            && r0
+                                .iter()
+                                .skip(r0.len() - m - start.joints.len() - 30)
+                                .take(29)
+                                .any(|&v| v < 0.0);
+                        assert!(r0[r0.len() - m - 1] > 0.0, "the bend's bound not active");
+                        assert!(
+                            !settings.floor || floor_active,
+                            "no floor constraint active"
+                        );
+                        for k in 0..m {
+                            let h = if k + 6 < m { 1e-6 } else { 1e-5 };
+                            let (mut up, mut down) = (x.clone(), x.clone());
+                            up[k] += h;
+                            down[k] -= h;
+                            let numeric = (eval(&up) - eval(&down)) / (2.0 * h);
+                            let column = analytic.column(k);
+                            let scale = numeric.abs().max().max(1.0);
+                            let worst = (&numeric - column).abs().max();
+                            assert!(
+                                worst < 1e-4 * scale,
+                                "tilt {tilt}, {settings:?}, held {}, parameter {k}: off by {worst} of {scale}",
+                        held.is_some()
+                            );
+                        }
+                    }
+                });
             }
         }
     }

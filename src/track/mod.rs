@@ -432,7 +432,7 @@ impl Tracker {
     }
 
     /// Starts from nothing on `frame`: `None` if the bands are not found.
-    fn start(&mut self, frame: &Frame, search: Search) -> Option<BodyState> {
+    fn start(&self, frame: &Frame, search: Search) -> Option<BodyState> {
         let chain = self.chain(frame);
         let n = self.model.band_s.len();
         if chain.len() < MIN_BANDS.min(n).max(3) {
@@ -628,7 +628,9 @@ impl Tracker {
         frame: &Frame,
         start: &BodyState,
     ) -> Option<(BodyFit, Vec<Option<BandObservation>>)> {
-        self.follow_from(frame, start, &self.predicted)
+        self.model.hold_depths(Some(start), || {
+            self.follow_from(frame, start, &self.predicted)
+        })
     }
 
     fn follow_from(
@@ -882,9 +884,15 @@ impl Tracker {
             if due {
                 self.last_attempt = Some(index);
             }
-            let fresh = self
-                .start(frame, search)
-                .and_then(|s| self.follow_from(frame, &s, &self.predicted_bands(&s)));
+            // An audit's fresh start is held to the good-looking track's depths as
+            // the track itself is (else the track's fit, held, loses to a fresh start
+            // that is not: on a helical trial at 30° one took the raised head 8 cm
+            // down and kept it); a lost or bad track's is free.
+            let held = if bad { None } else { self.state.as_ref() };
+            let fresh = self.model.hold_depths(held, || {
+                self.start(frame, search)
+                    .and_then(|s| self.follow_from(frame, &s, &self.predicted_bands(&s)))
+            });
             // A good-looking track (here for an audit, not bad) is kept against a
             // fresh start that explains the frame no better than by a margin.
             let margin = if bad { 0.0 } else { AUDIT_MARGIN };
