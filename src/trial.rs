@@ -76,6 +76,10 @@ pub struct Trial {
     pub velocity: Option<CycleVelocity>,
     /// Centroid displacement from the first to the last tracked frame (floor units).
     pub displacement: Option<[f64; 2]>,
+    /// Per frame, whether its fitted centroid lies off the path of the frames fitted
+    /// well around it by more than [`MISFIT_SHARE`] of the body's length, so that the
+    /// velocities took the path's instead (a doubtful frame fitted wrong).
+    pub off_path: Vec<bool>,
     /// Times the tracker started over from nothing.
     pub restarts: usize,
     /// Whether the clip ended early (truncated or undecodable).
@@ -371,9 +375,10 @@ pub fn run(
     let body_length = robot.geometry().total_length() / metres;
     let period = frequency.map(|(f, _)| (fps / f).round() as usize);
     let path = motion::trusted_path(&filled, &trusted, period, MISFIT_SHARE * body_length);
-    let repaired = (0..frames.len())
-        .filter(|&i| centroids[i].is_some() && path[i] != filled[i])
-        .count();
+    let off_path: Vec<bool> = (0..frames.len())
+        .map(|i| centroids[i].is_some() && path[i] != filled[i])
+        .collect();
+    let repaired = off_path.iter().filter(|&&off| off).count();
     if repaired > 0 {
         warnings.push(format!(
             "{repaired} frames fitted doubtfully have their centroid more than {:.0} % of the body's length off the path of the frames fitted well around them: the velocities take the path's there (body.csv's x, y and tracks.csv keep the fitted body)",
@@ -432,6 +437,7 @@ pub fn run(
         frequency,
         velocity,
         displacement,
+        off_path,
         restarts: tracker.restarts,
         partial,
         warnings,

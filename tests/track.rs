@@ -483,3 +483,70 @@ fn the_smoothed_velocity_follows_the_truths() -> TestResult {
     }
     Ok(())
 }
+
+/// The frames whose centroid the velocities set aside (`Trial::off_path`: a doubtful
+/// frame's centroid more than 2 % of the body's length off the path of the frames
+/// fitted well around it) are frames fitted wrong: on the sidewinding sample each
+/// of them is farther from the truth's centroid than 19 in 20 of the other frames
+/// are, and the trajectory chart marks them apart (its legend names them).
+#[test]
+fn the_centroids_set_aside_are_frames_fitted_wrong_and_are_marked() -> TestResult {
+    use srs_track::report::track::{self as report, ReportContext};
+    let dir = repo_path("samples/sidewinding");
+    let (trial, _) = analyse(&dir, Some(1.0))?;
+    let mut sums: HashMap<u64, (f64, f64, f64)> = HashMap::new();
+    for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
+        let row = row?;
+        let e = sums.entry(row[0].parse()?).or_default();
+        *e = (
+            e.0 + row[3].parse::<f64>()?,
+            e.1 + row[4].parse::<f64>()?,
+            e.2 + 1.0,
+        );
+    }
+    let error = |f: &FrameTrack| -> Option<f64> {
+        let c = f.centroid?;
+        let (x, y, n) = sums.get(&f.frame)?;
+        Some((c.x - x / n).hypot(c.y - y / n))
+    };
+    let (mut aside, mut kept) = (Vec::new(), Vec::new());
+    for (f, &off) in trial.frames.iter().zip(&trial.off_path) {
+        if let Some(e) = error(f) {
+            if off {
+                aside.push(e)
+            } else {
+                kept.push(e)
+            }
+        }
+    }
+    kept.sort_by(f64::total_cmp);
+    let p95 = kept[kept.len() * 95 / 100];
+    eprintln!(
+        "set aside {} frames, centroid errors {aside:.1?} cm; the others' 95th percentile {p95:.2} cm",
+        aside.len()
+    );
+    assert!(!aside.is_empty(), "the sample has frames fitted wrong");
+    assert!(
+        aside.iter().all(|&e| e > p95),
+        "a centroid set aside is no worse than most: {aside:?} against {p95}"
+    );
+    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
+    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+    let context = ReportContext {
+        layout: &layout,
+        robot: &robot,
+        gait: Some("sidewinding"),
+        prediction: None,
+        trial: None,
+    };
+    let out = tempfile::tempdir()?;
+    report::write(
+        out.path(),
+        &trial,
+        &context,
+        &report::summary(&trial, &context, false),
+    )?;
+    let svg = std::fs::read_to_string(out.path().join("trajectory.svg"))?;
+    assert!(svg.contains("off the path"), "the chart does not mark them");
+    Ok(())
+}

@@ -683,11 +683,23 @@ impl Chart for TrajectoryChart<'_> {
                     .collect()
             })
             .collect();
-        let path: Vec<(f64, f64)> = self
-            .trial
-            .frames
-            .iter()
-            .filter_map(|f| f.centroid.map(|c| (c.x, c.y)))
+        // The centroid's path through the frames the velocities take it from; a
+        // doubtful frame's centroid off that path is marked apart.
+        let off = |i: usize| self.trial.off_path.get(i).copied().unwrap_or(false);
+        let centroids = || {
+            self.trial
+                .frames
+                .iter()
+                .enumerate()
+                .filter_map(|(i, f)| f.centroid.map(|c| (i, (c.x, c.y))))
+        };
+        let path: Vec<(f64, f64)> = centroids()
+            .filter(|&(i, _)| !off(i))
+            .map(|(_, p)| p)
+            .collect();
+        let strays: Vec<(f64, f64)> = centroids()
+            .filter(|&(i, _)| off(i))
+            .map(|(_, p)| p)
             .collect();
         let bodies: Vec<Vec<(f64, f64)>> = self
             .trial
@@ -707,6 +719,7 @@ impl Chart for TrajectoryChart<'_> {
             .iter()
             .flatten()
             .chain(path.iter())
+            .chain(strays.iter())
             .chain(bodies.iter().flatten());
         let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
         for &(x, y) in all {
@@ -779,10 +792,22 @@ impl Chart for TrajectoryChart<'_> {
                 .label("centroid at the first frame")
                 .legend(move |(x, y)| Circle::new((x + 8, y), 5, path_colour.filled()));
         }
+        let stray_colour = RGBColor(90, 90, 90);
+        if !strays.is_empty() {
+            chart
+                .draw_series(
+                    strays
+                        .iter()
+                        .map(|&p| Cross::new(p, 4, stray_colour.stroke_width(2))),
+                )?
+                .label("doubtful frame's centroid, off the path (not in the velocities)")
+                .legend(move |(x, y)| Cross::new((x + 8, y), 4, stray_colour.stroke_width(2)));
+        }
         let drawn = blocks
             .iter()
             .flatten()
             .chain(path.iter())
+            .chain(strays.iter())
             .chain(bodies.iter().flatten())
             .copied();
         let corner = legend_corner(
@@ -790,8 +815,8 @@ impl Chart for TrajectoryChart<'_> {
             (cx - half_w, cx + half_w),
             (cy - half_h, cy + half_h),
             chart.plotting_area().dim_in_pixel(),
-            3,
-            20,
+            if strays.is_empty() { 3 } else { 5 },
+            if strays.is_empty() { 20 } else { 64 },
         );
         chart
             .configure_series_labels()
