@@ -928,15 +928,17 @@ impl BodyModel {
                 }
             }
         }
-        if let Some(sigma) = settings.height_prior_m {
+        let prior = self.depth_prior.borrow();
+        if settings.height_prior_m.is_some() || prior.is_some() {
             centres_at.points(&state.joints, base, centres);
+        }
+        if let Some(sigma) = settings.height_prior_m {
             for i in (0..self.band_s.len()).filter(|&i| observed[i].is_some()) {
                 let z = centres[i].0.z;
                 r.push((z - self.geometry.radius) / sigma);
             }
         }
-        if let Some(prior) = &*self.depth_prior.borrow() {
-            centres_at.points(&state.joints, base, centres);
+        if let Some(prior) = &*prior {
             for ((centre, last), sight) in centres.iter().zip(&prior.points).zip(&prior.sights) {
                 r.push(sight.dot(&(centre.0 - last)) / DEPTH_PRIOR_SIGMA_M);
             }
@@ -1106,9 +1108,13 @@ impl BodyModel {
                 row += 1;
             }
         }
-        if let Some(sigma) = settings.height_prior_m {
+        // The band centres' derivatives, for the height prior and the depth prior.
+        let prior = self.depth_prior.borrow();
+        if settings.height_prior_m.is_some() || prior.is_some() {
             centres_at.points(&state.joints, base, centres);
             centres_at.derivatives(&state.joints, base, &twists, centres, moved);
+        }
+        if let Some(sigma) = settings.height_prior_m {
             for i in (0..nb).filter(|&i| observed[i].is_some()) {
                 for k in 0..columns {
                     jac[(row, k)] = moved[i * columns + k].0.z / sigma;
@@ -1116,9 +1122,7 @@ impl BodyModel {
                 row += 1;
             }
         }
-        if let Some(prior) = &*self.depth_prior.borrow() {
-            centres_at.points(&state.joints, base, centres);
-            centres_at.derivatives(&state.joints, base, &twists, centres, moved);
+        if let Some(prior) = &*prior {
             for (i, sight) in prior.sights.iter().enumerate() {
                 for k in 0..columns {
                     jac[(row, k)] =
@@ -1680,6 +1684,25 @@ pub(crate) mod tests {
     }
 
     /// The model at `tilt_deg`, its [`truth_state`] laid to rest, and that pose.
+    /// The bands of `pose` exactly where the model shows them, those `seen` only,
+    /// with their shapes if `shape`.
+    fn as_seen(
+        model: &BodyModel,
+        pose: &RobotPose,
+        shape: bool,
+        seen: impl Fn(usize) -> bool,
+    ) -> Vec<Option<BandObservation>> {
+        (0..model.band_s.len())
+            .map(|i| {
+                let a = model.appearance(pose, i).filter(|_| seen(i))?;
+                Some(BandObservation {
+                    centre: a.centre,
+                    cov: shape.then_some(a.cov),
+                })
+            })
+            .collect()
+    }
+
     fn resting_truth(tilt_deg: f64) -> (BodyModel, BodyState, RobotPose) {
         let model = model(tilt_deg);
         let truth = resting_state(&model, &truth_state(&model));
@@ -1804,16 +1827,7 @@ pub(crate) mod tests {
         // only the bend's bound uncoils it (measured: without it the coil stays, at
         // 0 px). Uncoiled to the bound, the loop's weight moves the support a little.
         let (model, truth, pose) = resting_truth(30.0);
-        let observed: Vec<Option<BandObservation>> = (0..13)
-            .map(|i| {
-                let a = model.appearance(&pose, i)?;
-                Some(BandObservation {
-                    centre: a.centre,
-                    cov: Some(a.cov),
-                })
-                .filter(|_| i < 10)
-            })
-            .collect();
+        let observed = as_seen(&model, &pose, true, |i| i < 10);
         let mut start = truth.clone();
         start.joints[3] = SectionJoints::from_bend(3.0 * std::f64::consts::PI, 0.4, 0.013);
         let settings = FitSettings {
@@ -1839,16 +1853,7 @@ pub(crate) mod tests {
     #[test]
     fn held_depths_add_a_row_per_band_and_let_go_after() {
         let (model, truth, pose) = resting_truth(30.0);
-        let observed: Vec<Option<BandObservation>> = (0..13)
-            .map(|i| {
-                let a = model.appearance(&pose, i)?;
-                Some(BandObservation {
-                    centre: a.centre,
-                    cov: None,
-                })
-                .filter(|_| i % 4 != 0)
-            })
-            .collect();
+        let observed = as_seen(&model, &pose, false, |i| i % 4 != 0);
         let x = DVector::zeros(truth.params());
         let rows = || {
             model
