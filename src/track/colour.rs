@@ -20,7 +20,13 @@
 //!   frame, and whenever tracking is lost), keeping only blobs of a band's size;
 //! - [`refine_centre`] finds a band's sub-pixel centre in a full-resolution window
 //!   around a predicted position: the mean of the band-coloured pixels in a circle,
-//!   re-centred until it stops moving (a mean shift).
+//!   re-centred until it stops moving (a mean shift);
+//! - [`soften`] then takes the centre and shape the body fit sees from the same
+//!   window with every pixel weighed by how much of the band colour it holds
+//!   ([`ColourTable::membership`]): a ramp in the saturation share rather than the
+//!   class test's step, so that a band's rim, blurred over two or three pixels by
+//!   video's half-resolution colour (4:2:0) and its compression, counts in
+//!   proportion instead of all or nothing as it falls either side of a threshold.
 //!
 //! [`covered_centre`] then gives the centre a band's floor point is taken from: its
 //! pixels, and the pixels at its rim by how much of the band each holds
@@ -41,6 +47,15 @@ pub const CONE_HALF_WIDTH: f64 = 0.35;
 /// Brightness range, as a factor either side of the band colour's brightness.
 pub const BRIGHTNESS_FACTOR: f64 = 4.0;
 
+/// [`ColourTable::membership`]: a pixel's weight rises from 0 at this saturation
+/// share (above the carpet's and the skin's faint tints, which reach about 0.2 along a
+/// band colour on the synthetic trials) ...
+pub const SOFT_FROM: f64 = 0.25;
+/// ... to 1 at this one (a band pixel, even on the shaded side of the tube).
+pub const SOFT_TO: f64 = 0.5;
+/// Mean-shift steps [`soften`] takes from the class test's centre.
+pub const SOFT_STEPS: usize = 3;
+
 /// Classes in a [`ColourTable`].
 pub const NONE: u8 = 0;
 
@@ -55,6 +70,49 @@ pub struct ColourTable {
     /// Each class's colour less its grey, as a unit vector (RGB): the direction
     /// of [`ColourTable::tint`].
     tints: Vec<[f64; 3]>,
+    /// Each class's cone, for [`ColourTable::membership`] (none for a grey).
+    cones: Vec<Option<Cone>>,
+}
+
+/// A band colour's cone, as the class test and [`ColourTable::membership`] use it.
+#[derive(Debug, Clone, Copy)]
+struct Cone {
+    /// The colour's brightness `r + g + b`.
+    brightness: f64,
+    /// Its chromaticity less grey, `d`.
+    d: [f64; 3],
+    /// `|d|²`.
+    dd: f64,
+}
+
+impl Cone {
+    fn of(rgb: [f64; 3]) -> Option<Cone> {
+        let d = chroma(rgb)?;
+        let dd: f64 = d.iter().map(|x| x * x).sum();
+        (dd >= 1e-6).then(|| Cone {
+            brightness: rgb.iter().sum::<f64>().max(1.0),
+            d,
+            dd,
+        })
+    }
+
+    /// The saturation share `a` of `rgb` along the cone, if its brightness and hue
+    /// are the cone's (any share; the callers bound it).
+    fn share(&self, rgb: [f64; 3]) -> Option<f64> {
+        let sum: f64 = rgb.iter().sum();
+        let ratio = sum / self.brightness;
+        if !(1.0 / BRIGHTNESS_FACTOR..=BRIGHTNESS_FACTOR).contains(&ratio) {
+            return None;
+        }
+        let c = chroma(rgb)?;
+        let d = self.d;
+        let a = (c[0] * d[0] + c[1] * d[1] + c[2] * d[2]) / self.dd;
+        let perp: f64 = (0..3)
+            .map(|k| (c[k] - a * d[k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        (perp <= CONE_HALF_WIDTH * a * self.dd.sqrt()).then_some(a)
+    }
 }
 
 impl std::fmt::Debug for ColourTable {
@@ -68,43 +126,25 @@ fn chroma(rgb: [f64; 3]) -> Option<[f64; 3]> {
     (sum > 0.0).then(|| rgb.map(|c| c / sum - 1.0 / 3.0))
 }
 
-/// How well `rgb` matches `target`: the saturation share `a`, if it is in the cone.
-fn cone_share(rgb: [f64; 3], target: [f64; 3]) -> Option<f64> {
-    let t_sum: f64 = target.iter().sum();
-    let sum: f64 = rgb.iter().sum();
-    let ratio = sum / t_sum.max(1.0);
-    if !(1.0 / BRIGHTNESS_FACTOR..=BRIGHTNESS_FACTOR).contains(&ratio) {
-        return None;
-    }
-    let d = chroma(target)?;
-    let c = chroma(rgb)?;
-    let dd: f64 = d.iter().map(|x| x * x).sum();
-    if dd < 1e-6 {
-        return None;
-    }
-    let a = (c[0] * d[0] + c[1] * d[1] + c[2] * d[2]) / dd;
-    if !(MIN_SATURATION_SHARE..=MAX_SATURATION_SHARE).contains(&a) {
-        return None;
-    }
-    let perp: f64 = (0..3)
-        .map(|k| (c[k] - a * d[k]).powi(2))
-        .sum::<f64>()
-        .sqrt();
-    (perp <= CONE_HALF_WIDTH * a * dd.sqrt()).then_some(a)
-}
-
 impl ColourTable {
     /// A table for `colours`: class `k + 1` is `colours[k]`; a colour in two cones
     /// gets the one it matches best.
     pub fn new(colours: &[Rgb]) -> ColourTable {
+        // A colour without a hue (grey) has no cone: nothing is of it.
+        let cones: Vec<Option<Cone>> = colours
+            .iter()
+            .map(|c| Cone::of(c.0.map(f64::from)))
+            .collect();
         let mut table = Box::new([NONE; TABLE_LEN]);
         for (index, slot) in table.iter_mut().enumerate() {
             let level = |shift: usize| ((index >> shift) & 31) as f64 * 8.0 + 3.5;
             let rgb = [level(10), level(5), level(0)];
             let mut best: Option<(f64, u8)> = None;
-            for (k, colour) in colours.iter().enumerate() {
-                let target = colour.0.map(f64::from);
-                if let Some(a) = cone_share(rgb, target) {
+            for (k, cone) in cones.iter().enumerate() {
+                let share = cone
+                    .and_then(|cone| cone.share(rgb))
+                    .filter(|a| (MIN_SATURATION_SHARE..=MAX_SATURATION_SHARE).contains(a));
+                if let Some(a) = share {
                     let score = (a - 1.0).abs();
                     if best.is_none_or(|(s, _)| score < s) {
                         best = Some((score, k as u8 + 1));
@@ -123,7 +163,11 @@ impl ColourTable {
                 d.map(|x| x / norm)
             })
             .collect();
-        ColourTable { table, tints }
+        ColourTable {
+            table,
+            tints,
+            cones,
+        }
     }
 
     /// How much of class `class`'s colour a BGR pixel holds: the pixel less its
@@ -141,6 +185,27 @@ impl ColourTable {
         let (r, g, b) = (f64::from(bgr[2]), f64::from(bgr[1]), f64::from(bgr[0]));
         let grey = (r + g + b) / 3.0;
         (r - grey) * d[0] + (g - grey) * d[1] + (b - grey) * d[2]
+    }
+
+    /// How much of class `class`'s colour a BGR pixel is, from 0 to 1: its
+    /// saturation share `a` along the class colour ramped from [`SOFT_FROM`] to
+    /// [`SOFT_TO`], where its hue and brightness pass the class test (0 elsewhere,
+    /// and above [`MAX_SATURATION_SHARE`]). Computed, not tabulated: the ramp is
+    /// finer than the table's 32 levels.
+    pub fn membership(&self, class: u8, bgr: &[u8]) -> f64 {
+        let Some(cone) = (class as usize)
+            .checked_sub(1)
+            .and_then(|k| self.cones.get(k).copied().flatten())
+        else {
+            return 0.0;
+        };
+        let rgb = [f64::from(bgr[2]), f64::from(bgr[1]), f64::from(bgr[0])];
+        match cone.share(rgb) {
+            Some(a) if a > SOFT_FROM && a <= MAX_SATURATION_SHARE => {
+                ((a - SOFT_FROM) / (SOFT_TO - SOFT_FROM)).min(1.0)
+            }
+            _ => 0.0,
+        }
     }
 
     /// The class of a BGR pixel.
@@ -312,6 +377,43 @@ fn disc_row(cx: f64, dv2: f64, r2: f64, lo: i64, hi: i64) -> Option<(i64, i64)> 
     (first <= last).then_some((first, last))
 }
 
+/// `found` (a [`refine_centre`] within `radius`) re-centred with every pixel of the
+/// circle weighed by its [`ColourTable::membership`] of class `class`: the weighted
+/// mean, re-centred [`SOFT_STEPS`] times, and the weighted covariance about it.
+/// `found` as it is where the circle holds no weight. The pixel count stays the
+/// class test's.
+///
+/// Why: the class test is a step at a saturation share of [`MIN_SATURATION_SHARE`].
+/// Video keeps colour at half resolution (4:2:0) and compresses it, so a band's rim
+/// is a ramp two or three pixels wide, and which of its pixels pass the step moves
+/// with where the band falls on the pixel grid. A weight that rises with the share
+/// counts the rim in proportion. Measured on the synthetic trials (README,
+/// Accuracy): the raised helical head 4.3–5.1 → 3.5–4.4 mm RMS at 30°.
+pub fn soften(
+    frame: &Frame,
+    table: &ColourTable,
+    class: u8,
+    found: Refined,
+    radius: f64,
+) -> Refined {
+    let mut out = found;
+    for _ in 0..SOFT_STEPS {
+        let centre = out.centre;
+        let [sw, su, sv, suu, suv, svv] =
+            window_moments(frame, centre, radius, |bgr| table.membership(class, bgr));
+        if sw <= 0.0 {
+            break;
+        }
+        let (mu, mv) = (su / sw, sv / sw);
+        out = Refined {
+            centre: Point2::new(centre.x + mu, centre.y + mv),
+            pixels: found.pixels,
+            cov: [suu / sw - mu * mu, suv / sw - mu * mv, svv / sw - mv * mv],
+        };
+    }
+    out
+}
+
 /// A band's centre found near a prediction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Refined {
@@ -321,6 +423,50 @@ pub struct Refined {
     pub pixels: usize,
     /// Covariance `[uu, uv, vv]` of those pixels (px²).
     pub cov: [f64; 3],
+}
+
+/// The weighted moments `[Σw, Σw·du, Σw·dv, Σw·du², Σw·du·dv, Σw·dv²]` of the
+/// frame's pixels within `radius` of `centre` (offsets `du, dv` from it), each pixel
+/// weighed by `weight` of its BGR bytes (pixels of weight 0 or less left out).
+fn window_moments(
+    frame: &Frame,
+    centre: Point2<f64>,
+    radius: f64,
+    weight: impl Fn(&[u8]) -> f64,
+) -> [f64; 6] {
+    let (w, h) = (frame.width as i64, frame.height as i64);
+    let r2 = radius * radius;
+    let (u0, u1) = (
+        ((centre.x - radius).floor() as i64).max(0),
+        ((centre.x + radius).ceil() as i64).min(w - 1),
+    );
+    let (v0, v1) = (
+        ((centre.y - radius).floor() as i64).max(0),
+        ((centre.y + radius).ceil() as i64).min(h - 1),
+    );
+    let mut m = [0.0; 6];
+    for v in v0..=v1 {
+        let dv = v as f64 - centre.y;
+        let Some((first, last)) = disc_row(centre.x, dv * dv, r2, u0, u1) else {
+            continue;
+        };
+        let row = (v * w) as usize;
+        let pixels = &frame.bgr[(row + first as usize) * 3..(row + last as usize + 1) * 3];
+        for (u, bgr) in (first..=last).zip(pixels.chunks_exact(3)) {
+            let k = weight(bgr);
+            if k <= 0.0 {
+                continue;
+            }
+            let du = u as f64 - centre.x;
+            m[0] += k;
+            m[1] += k * du;
+            m[2] += k * dv;
+            m[3] += k * du * du;
+            m[4] += k * du * dv;
+            m[5] += k * dv * dv;
+        }
+    }
+    m
 }
 
 /// Mean of the pixels of class `class` within `radius` of `start`, re-centred on it
@@ -334,47 +480,24 @@ pub fn refine_centre(
     radius: f64,
     min_pixels: usize,
 ) -> Option<Refined> {
-    let (w, h) = (frame.width as i64, frame.height as i64);
     let mut centre = start;
     let mut last = None;
-    let r2 = radius * radius;
     for _ in 0..6 {
         if !(centre.x.is_finite() && centre.y.is_finite()) {
             return None;
         }
-        let (u0, u1) = (
-            ((centre.x - radius).floor() as i64).max(0),
-            ((centre.x + radius).ceil() as i64).min(w - 1),
-        );
-        let (v0, v1) = (
-            ((centre.y - radius).floor() as i64).max(0),
-            ((centre.y + radius).ceil() as i64).min(h - 1),
-        );
-        let (mut n, mut su, mut sv) = (0usize, 0.0, 0.0);
-        let (mut suu, mut suv, mut svv) = (0.0, 0.0, 0.0);
-        for v in v0..=v1 {
-            let dv = v as f64 - centre.y;
-            let Some((first, last)) = disc_row(centre.x, dv * dv, r2, u0, u1) else {
-                continue;
-            };
-            let row = (v * w) as usize;
-            let pixels = &frame.bgr[(row + first as usize) * 3..(row + last as usize + 1) * 3];
-            for (u, bgr) in (first..=last).zip(pixels.chunks_exact(3)) {
-                let du = u as f64 - centre.x;
-                if table.class_bgr(bgr) == class {
-                    n += 1;
-                    su += du;
-                    sv += dv;
-                    suu += du * du;
-                    suv += du * dv;
-                    svv += dv * dv;
-                }
+        let [k, su, sv, suu, suv, svv] = window_moments(frame, centre, radius, |bgr| {
+            if table.class_bgr(bgr) == class {
+                1.0
+            } else {
+                0.0
             }
-        }
+        });
+        // A count: the weights are ones.
+        let n = k as usize;
         if n < min_pixels.max(1) {
             return None;
         }
-        let k = n as f64;
         let (mu, mv) = (su / k, sv / k);
         let next = Point2::new(centre.x + mu, centre.y + mv);
         let moved = (next - centre).norm();
@@ -707,5 +830,137 @@ mod tests {
         assert!((t(half) - 0.5 * (t(YELLOW.0) + t(grey))).abs() < 1.0);
         assert!(t(grey).abs() < 1e-9);
         assert_eq!(table.tint(2, &bgr(YELLOW.0)), 0.0);
+    }
+
+    #[test]
+    fn membership_ramps_with_the_share_and_ignores_shade() {
+        let table = ColourTable::new(&[YELLOW, RED]);
+        let m = |class: u8, rgb: [u8; 3]| table.membership(class, &bgr(rgb));
+        // The paint, lit or in shade, is whole; grey, another hue and another
+        // class's paint are not.
+        assert_eq!(m(1, YELLOW.0), 1.0);
+        assert_eq!(m(1, YELLOW.0.map(|c| (f64::from(c) * 0.4) as u8)), 1.0);
+        assert_eq!(m(2, RED.0), 1.0);
+        assert_eq!(m(1, [120, 120, 120]), 0.0);
+        assert_eq!(m(1, [30, 75, 210]), 0.0);
+        assert_eq!(m(1, RED.0), 0.0);
+        assert_eq!(m(3, YELLOW.0), 0.0);
+        // Mixed with a grey of its brightness, the share is the paint's part: 0
+        // up to SOFT_FROM, then rising, whole from SOFT_TO.
+        let grey = [145.0, 145.0, 145.0];
+        let mix = |alpha: f64| -> [u8; 3] {
+            std::array::from_fn(|k| {
+                (alpha * f64::from(YELLOW.0[k]) + (1.0 - alpha) * grey[k]).round() as u8
+            })
+        };
+        let mut last = 0.0;
+        for step in 0..=40 {
+            let alpha = f64::from(step) / 40.0;
+            let w = m(1, mix(alpha));
+            assert!(w >= last, "not rising at {alpha}: {w} after {last}");
+            let ramp = ((alpha - SOFT_FROM) / (SOFT_TO - SOFT_FROM)).clamp(0.0, 1.0);
+            assert!((w - ramp).abs() < 0.06, "at {alpha}: {w} against {ramp}");
+            last = w;
+        }
+    }
+
+    /// A yellow band 8 × 12 px centred at `centre` on a carpet-coloured floor,
+    /// each pixel mixed by how much of it the band covers (8 × 8 samples), then its
+    /// colour kept at half resolution as H.264 video keeps it: each 2 × 2 block's
+    /// pixels keep their own luma (BT.601) and share the block's mean chroma.
+    fn band_in_4_2_0(centre: Point2<f64>) -> Frame {
+        let (w, h) = (32u32, 32u32);
+        let floor = [150.0, 138.0, 122.0];
+        let paint = YELLOW.0.map(f64::from);
+        let inside = |x: f64, y: f64| (x - centre.x).abs() < 4.0 && (y - centre.y).abs() < 6.0;
+        let mut rgb = vec![[0.0f64; 3]; (w * h) as usize];
+        for v in 0..h {
+            for u in 0..w {
+                let mut cover = 0.0;
+                for a in 0..8 {
+                    for b in 0..8 {
+                        let x = f64::from(u) - 0.5 + (f64::from(a) + 0.5) / 8.0;
+                        let y = f64::from(v) - 0.5 + (f64::from(b) + 0.5) / 8.0;
+                        if inside(x, y) {
+                            cover += 1.0 / 64.0;
+                        }
+                    }
+                }
+                rgb[(v * w + u) as usize] =
+                    std::array::from_fn(|k| cover * paint[k] + (1.0 - cover) * floor[k]);
+            }
+        }
+        let luma = |c: [f64; 3]| 0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2];
+        let mut data = vec![0u8; (w * h * 3) as usize];
+        for bv in (0..h).step_by(2) {
+            for bu in (0..w).step_by(2) {
+                let block = [(bu, bv), (bu + 1, bv), (bu, bv + 1), (bu + 1, bv + 1)];
+                let (mut cb, mut cr) = (0.0, 0.0);
+                for &(u, v) in &block {
+                    let c = rgb[(v * w + u) as usize];
+                    let y = luma(c);
+                    cb += (c[2] - y) / 1.772 / 4.0;
+                    cr += (c[0] - y) / 1.402 / 4.0;
+                }
+                for &(u, v) in &block {
+                    let y = luma(rgb[(v * w + u) as usize]);
+                    let r = y + 1.402 * cr;
+                    let b = y + 1.772 * cb;
+                    let g = (y - 0.299 * r - 0.114 * b) / 0.587;
+                    let p = ((v * w + u) * 3) as usize;
+                    data[p..p + 3]
+                        .copy_from_slice(&[b, g, r].map(|x| x.round().clamp(0.0, 255.0) as u8));
+                }
+            }
+        }
+        Frame {
+            width: w,
+            height: h,
+            bgr: data,
+        }
+    }
+
+    #[test]
+    fn soft_weights_place_a_band_in_half_resolution_colour_better_than_the_class_test() {
+        let table = ColourTable::new(&[YELLOW]);
+        let (mut hard, mut soft) = (Vec::new(), Vec::new());
+        for i in 0..8 {
+            for j in 0..8 {
+                let centre = Point2::new(15.0 + f64::from(i) / 8.0, 15.0 + f64::from(j) / 8.0);
+                let frame = band_in_4_2_0(centre);
+                let found = refine_centre(&frame, &table, 1, Point2::new(16.0, 16.0), 10.0, 5)
+                    .expect("band found");
+                let softened = soften(&frame, &table, 1, found, 10.0);
+                assert_eq!(softened.pixels, found.pixels);
+                hard.push((found.centre - centre).norm_squared());
+                soft.push((softened.centre - centre).norm_squared());
+            }
+        }
+        let rms = |e: &[f64]| (e.iter().sum::<f64>() / e.len() as f64).sqrt();
+        let (hard, soft) = (rms(&hard), rms(&soft));
+        #[allow(clippy::print_stderr)]
+        {
+            eprintln!("band centre error over 64 sub-pixel places: class test {hard:.3} px, soft {soft:.3} px");
+        }
+        // Measured: 0.415 px by the class test, 0.240 px soft. The class test is
+        // off by up to half a pixel where a 2 × 2 block straddles an edge: the block
+        // a quarter band is out, the block three quarters band is in. The ramp
+        // weighs the rim's blocks by their share between SOFT_FROM and SOFT_TO,
+        // not in proportion (that would be exact here, but the floor's faint tint
+        // then weighs the whole window).
+        assert!(
+            soft < 0.7 * hard,
+            "soft {soft:.3} px against the class test's {hard:.3} px"
+        );
+        assert!(soft < 0.3, "soft {soft:.3} px");
+        // No weight in the window: the centre as found.
+        let frame = band_in_4_2_0(Point2::new(15.0, 15.0));
+        let found =
+            refine_centre(&frame, &table, 1, Point2::new(16.0, 16.0), 10.0, 5).expect("band found");
+        let far = Refined {
+            centre: Point2::new(2.0, 2.0),
+            ..found
+        };
+        assert_eq!(soften(&frame, &table, 1, far, 1.0), far);
     }
 }

@@ -441,15 +441,10 @@ impl Tracker {
         let mut observed = vec![None; n];
         for &(i, pixel) in &chain {
             let scale = self.scale_at(&pixel);
-            let refined = colour::refine_centre(
-                frame,
-                &self.table,
-                self.classes[i],
-                pixel,
-                (0.3 * self.model.band_s.get(1).copied().unwrap_or(0.1) * scale).max(4.0),
-                3,
-            )
-            .map_or(pixel, |f| f.centre);
+            let radius = (0.3 * self.model.band_s.get(1).copied().unwrap_or(0.1) * scale).max(4.0);
+            let refined = self
+                .refine(frame, self.classes[i], pixel, radius, 3)
+                .map_or(pixel, |f| f.centre);
             observed[i] = Some(BandObservation {
                 centre: refined,
                 cov: None,
@@ -459,6 +454,21 @@ impl Tracker {
             .model
             .fit_from_scratch_with(&observed, search, self.blur_px2)?;
         (fit.rms_px < 3.0 * MAX_FIT_RMS_PX).then_some(fit.state)
+    }
+
+    /// A band of class `class` found within `radius` of `start` (at least
+    /// `min_pixels` of its pixels): [`colour::refine_centre`], then
+    /// [`colour::soften`] for the centre and shape the fit takes.
+    fn refine(
+        &self,
+        frame: &Frame,
+        class: u8,
+        start: Point2<f64>,
+        radius: f64,
+        min_pixels: usize,
+    ) -> Option<colour::Refined> {
+        colour::refine_centre(frame, &self.table, class, start, radius, min_pixels)
+            .map(|found| colour::soften(frame, &self.table, class, found, radius))
     }
 
     /// The bands of `frame` found near where `state` puts them.
@@ -504,14 +514,7 @@ impl Tracker {
                 let scale = self.scale_at(&p);
                 let radius = self.window_radius(predicted, i);
                 let min_pixels = ((0.1 * self.band_area_m2 * scale * scale) as usize).max(3);
-                let r = colour::refine_centre(
-                    frame,
-                    &self.table,
-                    self.classes[i],
-                    p,
-                    radius,
-                    min_pixels,
-                )?;
+                let r = self.refine(frame, self.classes[i], p, radius, min_pixels)?;
                 // The covariance is trusted when the window holds the whole blob.
                 let spread = r.cov[0].max(r.cov[2]).max(0.0).sqrt();
                 ((r.centre - p).norm() <= radius).then_some(BandObservation {
@@ -774,12 +777,11 @@ impl Tracker {
                 .any(|o| (o.centre - c).norm() < 0.5 * reach)
         };
         let claim = |b: &colour::Candidate| {
-            colour::refine_centre(frame, &self.table, b.class, b.centre, radius, 3).map(|r| {
-                BandObservation {
+            self.refine(frame, b.class, b.centre, radius, 3)
+                .map(|r| BandObservation {
                     centre: r.centre,
                     cov: None,
-                }
-            })
+                })
         };
         // Walk the chain: forwards (from i - 1 to i), then backwards (from i + 1 to i).
         for forwards in [true, false] {
