@@ -50,8 +50,9 @@ pub const BRIGHTNESS_FACTOR: f64 = 4.0;
 /// [`ColourTable::membership`]: a pixel's weight rises from 0 at this saturation
 /// share (above the carpet's and the skin's faint tints, which reach about 0.2 along a
 /// band colour on the synthetic trials) ...
-pub const SOFT_FROM: f64 = 0.25;
-/// ... to 1 at this one (a band pixel, even on the shaded side of the tube).
+pub const SOFT_FROM: f64 = 0.3;
+/// ... to 1 at this one: the class test's step at [`MIN_SATURATION_SHARE`] made a
+/// ramp 0.2 wide about it.
 pub const SOFT_TO: f64 = 0.5;
 /// Mean-shift steps [`soften`] takes from the class test's centre.
 pub const SOFT_STEPS: usize = 3;
@@ -388,7 +389,8 @@ fn disc_row(cx: f64, dv2: f64, r2: f64, lo: i64, hi: i64) -> Option<(i64, i64)> 
 /// is a ramp two or three pixels wide, and which of its pixels pass the step moves
 /// with where the band falls on the pixel grid. A weight that rises with the share
 /// counts the rim in proportion. Measured on the synthetic trials (README,
-/// Accuracy): the raised helical head 4.3–5.1 → 3.5–4.4 mm RMS at 30°.
+/// Accuracy): the raised helical head 4.3–5.1 → 3.6–4.2 mm RMS at 30°, 4.8 → 3.8
+/// on the helical sample.
 pub fn soften(
     frame: &Frame,
     table: &ColourTable,
@@ -866,8 +868,9 @@ mod tests {
 
     /// A yellow band 8 × 12 px centred at `centre` on a carpet-coloured floor,
     /// each pixel mixed by how much of it the band covers (8 × 8 samples), then its
-    /// colour kept at half resolution as H.264 video keeps it: each 2 × 2 block's
-    /// pixels keep their own luma (BT.601) and share the block's mean chroma.
+    /// colour kept at half resolution as H.264 video keeps it: each pixel keeps its
+    /// own luma (BT.601), its chroma the 2 × 2 blocks' means interpolated bilinearly
+    /// between the blocks' centres, as a decoder brings it back.
     fn band_in_4_2_0(centre: Point2<f64>) -> Frame {
         let (w, h) = (32u32, 32u32);
         let floor = [150.0, 138.0, 122.0];
@@ -891,26 +894,48 @@ mod tests {
             }
         }
         let luma = |c: [f64; 3]| 0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2];
-        let mut data = vec![0u8; (w * h * 3) as usize];
-        for bv in (0..h).step_by(2) {
-            for bu in (0..w).step_by(2) {
-                let block = [(bu, bv), (bu + 1, bv), (bu, bv + 1), (bu + 1, bv + 1)];
+        // Each 2 × 2 block's mean chroma, sited at the block's centre.
+        let (bw, bh) = (w / 2, h / 2);
+        let mut chroma = vec![(0.0, 0.0); (bw * bh) as usize];
+        for bv in 0..bh {
+            for bu in 0..bw {
                 let (mut cb, mut cr) = (0.0, 0.0);
-                for &(u, v) in &block {
-                    let c = rgb[(v * w + u) as usize];
+                for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    let c = rgb[((2 * bv + dv) * w + 2 * bu + du) as usize];
                     let y = luma(c);
                     cb += (c[2] - y) / 1.772 / 4.0;
                     cr += (c[0] - y) / 1.402 / 4.0;
                 }
-                for &(u, v) in &block {
-                    let y = luma(rgb[(v * w + u) as usize]);
-                    let r = y + 1.402 * cr;
-                    let b = y + 1.772 * cb;
-                    let g = (y - 0.299 * r - 0.114 * b) / 0.587;
-                    let p = ((v * w + u) * 3) as usize;
-                    data[p..p + 3]
-                        .copy_from_slice(&[b, g, r].map(|x| x.round().clamp(0.0, 255.0) as u8));
-                }
+                chroma[(bv * bw + bu) as usize] = (cb, cr);
+            }
+        }
+        // Back to full resolution as a decoder does, bilinearly between the sites.
+        let at = |x: f64, y: f64| {
+            let (x, y) = (
+                x.clamp(0.0, f64::from(bw - 1)),
+                y.clamp(0.0, f64::from(bh - 1)),
+            );
+            let (x0, y0) = (x.floor() as u32, y.floor() as u32);
+            let (x1, y1) = ((x0 + 1).min(bw - 1), (y0 + 1).min(bh - 1));
+            let (fx, fy) = (x - f64::from(x0), y - f64::from(y0));
+            let c = |u: u32, v: u32| chroma[(v * bw + u) as usize];
+            let mix = |k: fn((f64, f64)) -> f64| {
+                (1.0 - fy) * ((1.0 - fx) * k(c(x0, y0)) + fx * k(c(x1, y0)))
+                    + fy * ((1.0 - fx) * k(c(x0, y1)) + fx * k(c(x1, y1)))
+            };
+            (mix(|p| p.0), mix(|p| p.1))
+        };
+        let mut data = vec![0u8; (w * h * 3) as usize];
+        for v in 0..h {
+            for u in 0..w {
+                let y = luma(rgb[(v * w + u) as usize]);
+                let (cb, cr) = at((f64::from(u) - 0.5) / 2.0, (f64::from(v) - 0.5) / 2.0);
+                let r = y + 1.402 * cr;
+                let b = y + 1.772 * cb;
+                let g = (y - 0.299 * r - 0.114 * b) / 0.587;
+                let p = ((v * w + u) * 3) as usize;
+                data[p..p + 3]
+                    .copy_from_slice(&[b, g, r].map(|x| x.round().clamp(0.0, 255.0) as u8));
             }
         }
         Frame {
@@ -942,17 +967,16 @@ mod tests {
         {
             eprintln!("band centre error over 64 sub-pixel places: class test {hard:.3} px, soft {soft:.3} px");
         }
-        // Measured: 0.415 px by the class test, 0.240 px soft. The class test is
-        // off by up to half a pixel where a 2 × 2 block straddles an edge: the block
-        // a quarter band is out, the block three quarters band is in. The ramp
-        // weighs the rim's blocks by their share between SOFT_FROM and SOFT_TO,
-        // not in proportion (that would be exact here, but the floor's faint tint
-        // then weighs the whole window).
+        // Measured: 0.184 px by the class test, 0.038 px soft. The class test
+        // moves by up to a third of a pixel with where the rim falls on the grid:
+        // a rim pixel's interpolated chroma passes the step or not. The ramp counts
+        // it by its share (with nearest-neighbour chroma instead, blockier than
+        // decoders give: 0.415 and 0.333 px).
         assert!(
-            soft < 0.7 * hard,
+            soft < 0.5 * hard,
             "soft {soft:.3} px against the class test's {hard:.3} px"
         );
-        assert!(soft < 0.3, "soft {soft:.3} px");
+        assert!(soft < 0.1, "soft {soft:.3} px");
         // No weight in the window: the centre as found.
         let frame = band_in_4_2_0(Point2::new(15.0, 15.0));
         let found =
