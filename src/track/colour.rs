@@ -399,10 +399,28 @@ pub fn soften(
     radius: f64,
 ) -> Refined {
     let mut out = found;
+    // Each pixel's weight is worked out once: the steps' circles overlap almost
+    // wholly. Kept for a box about the first circle, NaN until asked for.
+    let reach = radius.ceil() as i64 + 3;
+    let (bu, bv) = (
+        found.centre.x.round() as i64 - reach,
+        found.centre.y.round() as i64 - reach,
+    );
+    let side = 2 * reach + 1;
+    let mut known = vec![f64::NAN; (side * side) as usize];
     for _ in 0..SOFT_STEPS {
         let centre = out.centre;
-        let [sw, su, sv, suu, suv, svv] =
-            window_moments(frame, centre, radius, |bgr| table.membership(class, bgr));
+        let [sw, su, sv, suu, suv, svv] = window_moments(frame, centre, radius, |u, v, bgr| {
+            let (i, j) = (u - bu, v - bv);
+            if !(0..side).contains(&i) || !(0..side).contains(&j) {
+                return table.membership(class, bgr);
+            }
+            let slot = &mut known[(j * side + i) as usize];
+            if slot.is_nan() {
+                *slot = table.membership(class, bgr);
+            }
+            *slot
+        });
         if sw <= 0.0 {
             break;
         }
@@ -429,12 +447,13 @@ pub struct Refined {
 
 /// The weighted moments `[Σw, Σw·du, Σw·dv, Σw·du², Σw·du·dv, Σw·dv²]` of the
 /// frame's pixels within `radius` of `centre` (offsets `du, dv` from it), each pixel
-/// weighed by `weight` of its BGR bytes (pixels of weight 0 or less left out).
+/// weighed by `weight` of its column, row and BGR bytes (pixels of weight 0 or less
+/// left out).
 fn window_moments(
     frame: &Frame,
     centre: Point2<f64>,
     radius: f64,
-    weight: impl Fn(&[u8]) -> f64,
+    mut weight: impl FnMut(i64, i64, &[u8]) -> f64,
 ) -> [f64; 6] {
     let (w, h) = (frame.width as i64, frame.height as i64);
     let r2 = radius * radius;
@@ -455,7 +474,7 @@ fn window_moments(
         let row = (v * w) as usize;
         let pixels = &frame.bgr[(row + first as usize) * 3..(row + last as usize + 1) * 3];
         for (u, bgr) in (first..=last).zip(pixels.chunks_exact(3)) {
-            let k = weight(bgr);
+            let k = weight(u, v, bgr);
             if k <= 0.0 {
                 continue;
             }
@@ -488,7 +507,7 @@ pub fn refine_centre(
         if !(centre.x.is_finite() && centre.y.is_finite()) {
             return None;
         }
-        let [k, su, sv, suu, suv, svv] = window_moments(frame, centre, radius, |bgr| {
+        let [k, su, sv, suu, suv, svv] = window_moments(frame, centre, radius, |_, _, bgr| {
             if table.class_bgr(bgr) == class {
                 1.0
             } else {
