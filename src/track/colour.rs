@@ -84,6 +84,8 @@ struct Cone {
     d: [f64; 3],
     /// `|d|²`.
     dd: f64,
+    /// `|d|`.
+    norm: f64,
 }
 
 impl Cone {
@@ -94,6 +96,7 @@ impl Cone {
             brightness: rgb.iter().sum::<f64>().max(1.0),
             d,
             dd,
+            norm: dd.sqrt(),
         })
     }
 
@@ -112,7 +115,7 @@ impl Cone {
             .map(|k| (c[k] - a * d[k]).powi(2))
             .sum::<f64>()
             .sqrt();
-        (perp <= CONE_HALF_WIDTH * a * self.dd.sqrt()).then_some(a)
+        (perp <= CONE_HALF_WIDTH * a * self.norm).then_some(a)
     }
 }
 
