@@ -17,7 +17,7 @@ use crate::model::predict::{self, BodySamples};
 use crate::video::{Frame, FrameSource};
 
 use body::{BandObservation, BodyFit, BodyModel, BodyState, FitSettings, Rest, Search};
-use colour::ColourTable;
+use colour::{ChromaLayout, ColourTable};
 
 /// Frames a band may go unseen and still be reported (its position from the body
 /// fit, status `interpolated`); longer gaps are left out and reported.
@@ -134,6 +134,9 @@ pub struct Tracker {
     /// Frames the tracker had to start over.
     pub restarts: usize,
     last_attempt: Option<u64>,
+    /// How the video holds its colour ([`ChromaLayout::of`] the first frame with
+    /// colour detail enough to tell; each pixel its own until then).
+    chroma: Option<ChromaLayout>,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -363,6 +366,7 @@ impl Tracker {
             band_area_m2,
             restarts: 0,
             last_attempt: None,
+            chroma: None,
         })
     }
 
@@ -467,8 +471,10 @@ impl Tracker {
         radius: f64,
         min_pixels: usize,
     ) -> Option<colour::Refined> {
-        colour::refine_centre(frame, &self.table, class, start, radius, min_pixels)
-            .map(|found| colour::soften(frame, &self.table, class, found, radius))
+        colour::refine_centre(frame, &self.table, class, start, radius, min_pixels).map(|found| {
+            let layout = self.chroma.unwrap_or(ChromaLayout::FULL);
+            colour::soften(frame, &self.table, class, found, radius, layout)
+        })
     }
 
     /// The bands of `frame` found near where `state` puts them.
@@ -843,6 +849,9 @@ impl Tracker {
 
     /// Tracks one frame.
     pub fn process(&mut self, frame: &Frame, index: u64, time_s: f64) -> FrameTrack {
+        if self.chroma.is_none() {
+            self.chroma = ChromaLayout::of(frame);
+        }
         let n = self.model.band_s.len();
         let mut lost = FrameTrack {
             frame: index,
@@ -1405,6 +1414,7 @@ mod tests {
             focal_px,
             restarts: 0,
             last_attempt: None,
+            chroma: None,
         }
     }
 
