@@ -51,12 +51,9 @@ pub const BRIGHTNESS_FACTOR: f64 = 4.0;
 /// share (above the carpet's and the skin's faint tints, which reach about 0.2 along a
 /// band colour on the synthetic trials) ...
 pub const SOFT_FROM: f64 = 0.3;
-/// ... to 1 at this one. With the chroma between the decoder's blocks interpolated
-/// ([`ChromaLayout`]) a pixel's share rises with how much of it the band covers, and
-/// the wider the ramp, the nearer the weight is to that cover: 0.3–0.5 (the class
-/// test's step at [`MIN_SATURATION_SHARE`] made a ramp) counts a rim pixel a third
-/// covered as whole (README, Accuracy).
-pub const SOFT_TO: f64 = 0.7;
+/// ... to 1 at this one: the class test's step at [`MIN_SATURATION_SHARE`] made a
+/// ramp 0.2 wide about it.
+pub const SOFT_TO: f64 = 0.5;
 /// Mean-shift steps [`soften`] takes from the class test's centre.
 pub const SOFT_STEPS: usize = 3;
 
@@ -200,20 +197,13 @@ impl ColourTable {
     /// and above [`MAX_SATURATION_SHARE`]). Computed, not tabulated: the ramp is
     /// finer than the table's 32 levels.
     pub fn membership(&self, class: u8, bgr: &[u8]) -> f64 {
-        self.membership_rgb(
-            class,
-            [f64::from(bgr[2]), f64::from(bgr[1]), f64::from(bgr[0])],
-        )
-    }
-
-    /// [`ColourTable::membership`] of a colour `[r, g, b]` not rounded to bytes.
-    pub fn membership_rgb(&self, class: u8, rgb: [f64; 3]) -> f64 {
         let Some(cone) = (class as usize)
             .checked_sub(1)
             .and_then(|k| self.cones.get(k).copied().flatten())
         else {
             return 0.0;
         };
+        let rgb = [f64::from(bgr[2]), f64::from(bgr[1]), f64::from(bgr[0])];
         match cone.share(rgb) {
             Some(a) if a > SOFT_FROM && a <= MAX_SATURATION_SHARE => {
                 ((a - SOFT_FROM) / (SOFT_TO - SOFT_FROM)).min(1.0)
@@ -247,198 +237,6 @@ impl ColourTable {
             .filter(|p| self.class_bgr(p) == class)
             .count();
         n as f64 * 7.0 / (frame.width as f64 * frame.height as f64).max(1.0)
-    }
-}
-
-/// BT.601's luma weights of red and blue (FFmpeg's default for video that does not
-/// name its colour space, as the clips `synth` writes).
-const KR: f64 = 0.299;
-const KB: f64 = 0.114;
-
-/// The chroma `(Cb, Cr)` of a colour `[r, g, b]` (BT.601, unscaled).
-fn chroma_of(rgb: [f64; 3]) -> [f64; 2] {
-    let y = KR * rgb[0] + (1.0 - KR - KB) * rgb[1] + KB * rgb[2];
-    [
-        (rgb[2] - y) / (2.0 * (1.0 - KB)),
-        (rgb[0] - y) / (2.0 * (1.0 - KR)),
-    ]
-}
-
-fn rgb_of(bgr: &[u8]) -> [f64; 3] {
-    [f64::from(bgr[2]), f64::from(bgr[1]), f64::from(bgr[0])]
-}
-
-/// How a decoded frame holds its colour: the chroma (the colour less its luma) of
-/// each pixel its own, or one value repeated over blocks `across × down` pixels.
-///
-/// Video keeps chroma at half resolution (4:2:0: one value per 2 × 2 pixels; 4:2:2:
-/// per 2 × 1), and FFmpeg's conversion to BGR, which OpenCV uses, repeats each value
-/// over its block rather than interpolating between blocks. A band's rim then steps
-/// in 2-pixel blocks: through this machine's H.264 encoder and decoder, a band 7 px
-/// wide sliding over 2 px is found in a sawtooth of ±0.2 px about where it is
-/// under its colour weights, 0.145 px RMS, and 0.076 px RMS with the chroma
-/// interpolated (`repeated_chroma_interpolated_puts_a_band_through_the_codec_where_it_is`).
-/// Where the chroma is repeated, [`soften`] weighs each pixel by its colour with the
-/// chroma interpolated bilinearly between the blocks' centres (the luma, full
-/// resolution, kept): the weights then follow the band's cover at the rim.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ChromaLayout {
-    /// Pixels across a block (1 or 2).
-    pub across: usize,
-    /// Pixels down a block (1 or 2).
-    pub down: usize,
-}
-
-impl ChromaLayout {
-    /// Every pixel with its own chroma.
-    pub const FULL: ChromaLayout = ChromaLayout { across: 1, down: 1 };
-
-    /// The layout of `frame`'s chroma: along each axis, blocks of 2 where pixels
-    /// `2k, 2k + 1` differ in chroma by less than a third of what pixels
-    /// `2k + 1, 2k + 2` do (their bytes' rounding is all that differs within a
-    /// repeated block: on the synthetic trials through H.264, 0.003 levels on
-    /// average against 0.5–0.7 between blocks; written lossless, the two alike).
-    /// `None` where the frame holds too little colour detail to tell (a mean
-    /// chroma step under 0.1 level between blocks).
-    pub fn of(frame: &Frame) -> Option<ChromaLayout> {
-        let (w, h) = (frame.width as usize, frame.height as usize);
-        if w < 4 || h < 4 {
-            return None;
-        }
-        let at = |u: usize, v: usize| {
-            let p = (v * w + u) * 3;
-            chroma_of(rgb_of(&frame.bgr[p..p + 3]))
-        };
-        let step = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() + (a[1] - b[1]).abs();
-        // [within, between, pairs] along rows, then along columns; every third
-        // line and pair sampled.
-        let mut sums = [[0.0f64; 3]; 2];
-        for v in (0..h - 2).step_by(3) {
-            for u in (0..w - 2).step_by(6) {
-                let (a, b, c) = (at(u, v), at(u + 1, v), at(u + 2, v));
-                sums[0][0] += step(a, b);
-                sums[0][1] += step(b, c);
-                sums[0][2] += 1.0;
-            }
-        }
-        for u in (0..w - 2).step_by(3) {
-            for v in (0..h - 2).step_by(6) {
-                let (a, b, c) = (at(u, v), at(u, v + 1), at(u, v + 2));
-                sums[1][0] += step(a, b);
-                sums[1][1] += step(b, c);
-                sums[1][2] += 1.0;
-            }
-        }
-        let block = |[within, between, pairs]: [f64; 3]| -> Option<usize> {
-            (between >= 0.1 * pairs).then_some(if within < between / 3.0 { 2 } else { 1 })
-        };
-        Some(ChromaLayout {
-            across: block(sums[0])?,
-            down: block(sums[1])?,
-        })
-    }
-
-    /// Whether any chroma is repeated over a block.
-    pub fn repeated(self) -> bool {
-        self != ChromaLayout::FULL
-    }
-
-    /// The blocks' chroma, each the mean of its pixels', for blocks `i0 .. i0 + nx`
-    /// across and `j0 .. j0 + ny` down (clamped to the frame).
-    fn blocks(
-        self,
-        frame: &Frame,
-        (i0, j0): (i64, i64),
-        (nx, ny): (usize, usize),
-    ) -> Vec<[f64; 2]> {
-        let (w, h) = (frame.width as i64, frame.height as i64);
-        let (bx, by) = (self.across as i64, self.down as i64);
-        let (last_i, last_j) = ((w - 1) / bx, (h - 1) / by);
-        let mut out = Vec::with_capacity(nx * ny);
-        for j in 0..ny as i64 {
-            let j = (j0 + j).clamp(0, last_j);
-            for i in 0..nx as i64 {
-                let i = (i0 + i).clamp(0, last_i);
-                let (mut sum, mut n) = ([0.0; 2], 0.0);
-                for v in j * by..((j + 1) * by).min(h) {
-                    for u in i * bx..((i + 1) * bx).min(w) {
-                        let p = ((v * w + u) * 3) as usize;
-                        let c = chroma_of(rgb_of(&frame.bgr[p..p + 3]));
-                        sum[0] += c[0];
-                        sum[1] += c[1];
-                        n += 1.0;
-                    }
-                }
-                out.push([sum[0] / n, sum[1] / n]);
-            }
-        }
-        out
-    }
-}
-
-/// The colours of a box of a frame with the chroma interpolated between the
-/// decoder's blocks ([`ChromaLayout`]).
-struct ChromaPatch {
-    layout: ChromaLayout,
-    /// The first block across and down.
-    first: (i64, i64),
-    /// Blocks across and down.
-    size: (usize, usize),
-    blocks: Vec<[f64; 2]>,
-}
-
-impl ChromaPatch {
-    /// For the pixels `u0..=u1` across, `v0..=v1` down.
-    fn new(
-        frame: &Frame,
-        layout: ChromaLayout,
-        (u0, v0): (i64, i64),
-        (u1, v1): (i64, i64),
-    ) -> Self {
-        let (bx, by) = (layout.across as i64, layout.down as i64);
-        // The blocks either side of each pixel's.
-        let first = (u0.div_euclid(bx) - 1, v0.div_euclid(by) - 1);
-        let size = (
-            (u1.div_euclid(bx) + 2 - first.0) as usize,
-            (v1.div_euclid(by) + 2 - first.1) as usize,
-        );
-        ChromaPatch {
-            layout,
-            first,
-            size,
-            blocks: layout.blocks(frame, first, size),
-        }
-    }
-
-    /// The colour `[r, g, b]` of pixel `(u, v)`: its own, less its chroma, plus the
-    /// chroma interpolated at its centre between the centres of the blocks about it.
-    /// `None` outside the patch.
-    fn rgb(&self, frame: &Frame, u: i64, v: i64) -> Option<[f64; 3]> {
-        let axis = |x: i64, b: usize, first: i64, n: usize| -> Option<(usize, f64)> {
-            // Block k covers pixels b·k .. b·k + b − 1, its centre at b·k + (b − 1)/2.
-            let f = (x as f64 - (b as f64 - 1.0) / 2.0) / b as f64;
-            let k = f.floor();
-            let at = k as i64 - first;
-            (at >= 0 && (at as usize) + 1 < n).then_some((at as usize, f - k))
-        };
-        let (i, tx) = axis(u, self.layout.across, self.first.0, self.size.0)?;
-        let (j, ty) = axis(v, self.layout.down, self.first.1, self.size.1)?;
-        let nx = self.size.0;
-        let b = |di: usize, dj: usize| self.blocks[(j + dj) * nx + i + di];
-        let mut c = [0.0; 2];
-        for (k, ck) in c.iter_mut().enumerate() {
-            let top = b(0, 0)[k] * (1.0 - tx) + b(1, 0)[k] * tx;
-            let bottom = b(0, 1)[k] * (1.0 - tx) + b(1, 1)[k] * tx;
-            *ck = top * (1.0 - ty) + bottom * ty;
-        }
-        let p = ((v * frame.width as i64 + u) * 3) as usize;
-        let rgb = rgb_of(&frame.bgr[p..p + 3]);
-        let own = chroma_of(rgb);
-        // The chroma's change back into colour, the luma held.
-        let dr = 2.0 * (1.0 - KR) * (c[1] - own[1]);
-        let db = 2.0 * (1.0 - KB) * (c[0] - own[0]);
-        let dg = -(KR * dr + KB * db) / (1.0 - KR - KB);
-        Some([rgb[0] + dr, rgb[1] + dg, rgb[2] + db])
     }
 }
 
@@ -587,9 +385,7 @@ fn disc_row(cx: f64, dv2: f64, r2: f64, lo: i64, hi: i64) -> Option<(i64, i64)> 
 /// circle weighed by its [`ColourTable::membership`] of class `class`: the weighted
 /// mean, re-centred [`SOFT_STEPS`] times, and the weighted covariance about it.
 /// `found` as it is where the circle holds no weight. The pixel count stays the
-/// class test's. Where `layout` has the chroma repeated over blocks, each pixel is
-/// weighed by its colour with the chroma interpolated between them
-/// ([`ChromaLayout`]).
+/// class test's.
 ///
 /// Why: the class test is a step at a saturation share of [`MIN_SATURATION_SHARE`].
 /// Video keeps colour at half resolution (4:2:0) and compresses it, so a band's rim
@@ -597,15 +393,13 @@ fn disc_row(cx: f64, dv2: f64, r2: f64, lo: i64, hi: i64) -> Option<(i64, i64)> 
 /// with where the band falls on the pixel grid. A weight that rises with the share
 /// counts the rim in proportion. Measured on the synthetic trials (README,
 /// Accuracy): the raised helical head 4.3–5.1 → 3.6–4.2 mm RMS at 30°, 4.8 → 3.8
-/// on the helical sample; with the chroma interpolated and the ramp to
-/// [`SOFT_TO`] = 0.7, the helical trials' worst band at 30° 3.6–4.2 → 2.6–3.1 mm.
+/// on the helical sample.
 pub fn soften(
     frame: &Frame,
     table: &ColourTable,
     class: u8,
     found: Refined,
     radius: f64,
-    layout: ChromaLayout,
 ) -> Refined {
     let mut out = found;
     // Each pixel's weight is worked out once: the steps' circles overlap almost
@@ -617,29 +411,16 @@ pub fn soften(
     );
     let side = 2 * reach + 1;
     let mut known = vec![f64::NAN; (side * side) as usize];
-    let patch = layout
-        .repeated()
-        .then(|| ChromaPatch::new(frame, layout, (bu, bv), (bu + side - 1, bv + side - 1)));
-    let weigh = |u: i64, v: i64, bgr: &[u8]| match &patch {
-        None => table.membership(class, bgr),
-        Some(patch) => {
-            let rgb = patch.rgb(frame, u, v).unwrap_or_else(|| {
-                let one = ChromaPatch::new(frame, layout, (u, v), (u, v));
-                one.rgb(frame, u, v).unwrap_or_else(|| rgb_of(bgr))
-            });
-            table.membership_rgb(class, rgb)
-        }
-    };
     for _ in 0..SOFT_STEPS {
         let centre = out.centre;
         let [sw, su, sv, suu, suv, svv] = window_moments(frame, centre, radius, |u, v, bgr| {
             let (i, j) = (u - bu, v - bv);
             if !(0..side).contains(&i) || !(0..side).contains(&j) {
-                return weigh(u, v, bgr);
+                return table.membership(class, bgr);
             }
             let slot = &mut known[(j * side + i) as usize];
             if slot.is_nan() {
-                *slot = weigh(u, v, bgr);
+                *slot = table.membership(class, bgr);
             }
             *slot
         });
@@ -1112,7 +893,7 @@ mod tests {
     /// colour kept at half resolution as H.264 video keeps it: each pixel keeps its
     /// own luma (BT.601), its chroma the 2 × 2 blocks' means interpolated bilinearly
     /// between the blocks' centres, as a decoder brings it back.
-    fn band_in_4_2_0(centre: Point2<f64>, repeated: bool) -> Frame {
+    fn band_in_4_2_0(centre: Point2<f64>) -> Frame {
         let (w, h) = (32u32, 32u32);
         let floor = [150.0, 138.0, 122.0];
         let paint = YELLOW.0.map(f64::from);
@@ -1170,11 +951,7 @@ mod tests {
         for v in 0..h {
             for u in 0..w {
                 let y = luma(rgb[(v * w + u) as usize]);
-                let (cb, cr) = if repeated {
-                    chroma[((v / 2) * bw + u / 2) as usize]
-                } else {
-                    at((f64::from(u) - 0.5) / 2.0, (f64::from(v) - 0.5) / 2.0)
-                };
+                let (cb, cr) = at((f64::from(u) - 0.5) / 2.0, (f64::from(v) - 0.5) / 2.0);
                 let r = y + 1.402 * cr;
                 let b = y + 1.772 * cb;
                 let g = (y - 0.299 * r - 0.114 * b) / 0.587;
@@ -1190,219 +967,46 @@ mod tests {
         }
     }
 
-    /// The RMS distance (px) of each band's centre from where it is, over 64
-    /// sub-pixel places of `band`: by the class test, and softened by `layout`.
-    fn centre_errors(band: impl Fn(Point2<f64>) -> Frame, layout: ChromaLayout) -> (f64, f64) {
+    #[test]
+    fn soft_weights_place_a_band_in_half_resolution_colour_better_than_the_class_test() {
         let table = ColourTable::new(&[YELLOW]);
-        let (mut hard, mut soft) = (0.0, 0.0);
+        let (mut hard, mut soft) = (Vec::new(), Vec::new());
         for i in 0..8 {
             for j in 0..8 {
                 let centre = Point2::new(15.0 + f64::from(i) / 8.0, 15.0 + f64::from(j) / 8.0);
-                let frame = band(centre);
+                let frame = band_in_4_2_0(centre);
                 let found = refine_centre(&frame, &table, 1, Point2::new(16.0, 16.0), 10.0, 5)
                     .expect("band found");
-                let softened = soften(&frame, &table, 1, found, 10.0, layout);
+                let softened = soften(&frame, &table, 1, found, 10.0);
                 assert_eq!(softened.pixels, found.pixels);
-                hard += (found.centre - centre).norm_squared();
-                soft += (softened.centre - centre).norm_squared();
+                hard.push((found.centre - centre).norm_squared());
+                soft.push((softened.centre - centre).norm_squared());
             }
         }
-        ((hard / 64.0).sqrt(), (soft / 64.0).sqrt())
-    }
-
-    #[test]
-    fn repeated_chroma_interpolated_places_a_band_finely() {
-        const BLOCKS: ChromaLayout = ChromaLayout { across: 2, down: 2 };
-        let (hard, raw) = centre_errors(|c| band_in_4_2_0(c, true), ChromaLayout::FULL);
-        let (_, interpolated) = centre_errors(|c| band_in_4_2_0(c, true), BLOCKS);
-        let (smooth_hard, smooth) = centre_errors(|c| band_in_4_2_0(c, false), ChromaLayout::FULL);
+        let rms = |e: &[f64]| (e.iter().sum::<f64>() / e.len() as f64).sqrt();
+        let (hard, soft) = (rms(&hard), rms(&soft));
         #[allow(clippy::print_stderr)]
         {
-            eprintln!(
-                "band centre error over 64 sub-pixel places, chroma repeated: class test {hard:.3} px, \
-                 soft {raw:.3} px, soft interpolated {interpolated:.3} px; chroma interpolated by \
-                 the decoder: class test {smooth_hard:.3} px, soft {smooth:.3} px"
-            );
+            eprintln!("band centre error over 64 sub-pixel places: class test {hard:.3} px, soft {soft:.3} px");
         }
-        // Measured: repeated chroma (what FFmpeg's conversion gives) 0.415 px by the
-        // class test, 0.365 px soft: the rim moves in steps of 2 px. Interpolated
-        // between the blocks, 0.129 px.
+        // Measured: 0.184 px by the class test, 0.038 px soft. The class test
+        // moves by up to a third of a pixel with where the rim falls on the grid:
+        // a rim pixel's interpolated chroma passes the step or not. The ramp counts
+        // it by its share (with nearest-neighbour chroma instead, blockier than
+        // decoders give: 0.415 and 0.333 px).
         assert!(
-            interpolated < 0.4 * raw,
-            "interpolated {interpolated:.3} px against {raw:.3} px"
+            soft < 0.5 * hard,
+            "soft {soft:.3} px against the class test's {hard:.3} px"
         );
-        assert!(interpolated < 0.15, "interpolated {interpolated:.3} px");
-        // A decoder that interpolates itself (0.184 and 0.133 px measured): the
-        // weights still do better than the class test.
-        assert!(
-            smooth < smooth_hard,
-            "soft {smooth:.3} px, class test {smooth_hard:.3} px"
-        );
+        assert!(soft < 0.1, "soft {soft:.3} px");
         // No weight in the window: the centre as found.
-        let table = ColourTable::new(&[YELLOW]);
-        let frame = band_in_4_2_0(Point2::new(15.0, 15.0), true);
+        let frame = band_in_4_2_0(Point2::new(15.0, 15.0));
         let found =
             refine_centre(&frame, &table, 1, Point2::new(16.0, 16.0), 10.0, 5).expect("band found");
         let far = Refined {
             centre: Point2::new(2.0, 2.0),
             ..found
         };
-        for layout in [ChromaLayout::FULL, BLOCKS] {
-            assert_eq!(soften(&frame, &table, 1, far, 1.0, layout), far);
-        }
-    }
-
-    /// A frame of a colourful texture, its chroma `across × down` repeated.
-    fn textured(across: usize, down: usize) -> Frame {
-        let (w, h) = (64usize, 48usize);
-        let mut bgr = vec![0u8; w * h * 3];
-        for v in 0..h {
-            for u in 0..w {
-                let (bu, bv) = ((u / across) as f64, (v / down) as f64);
-                // Luma varies per pixel; the tint per block.
-                let y = 120.0 + 40.0 * ((u * 7 + v * 13) % 11) as f64 / 11.0;
-                let (cb, cr) = (
-                    20.0 * (0.7 * bu + 0.3 * bv).sin(),
-                    20.0 * (0.4 * bu - 0.9 * bv).cos(),
-                );
-                let r = y + 1.402 * cr;
-                let b = y + 1.772 * cb;
-                let g = (y - 0.299 * r - 0.114 * b) / 0.587;
-                let p = (v * w + u) * 3;
-                bgr[p..p + 3]
-                    .copy_from_slice(&[b, g, r].map(|x| x.round().clamp(0.0, 255.0) as u8));
-            }
-        }
-        Frame {
-            width: w as u32,
-            height: h as u32,
-            bgr,
-        }
-    }
-
-    #[test]
-    fn the_chroma_layout_is_told_from_the_frame() {
-        for (across, down) in [(1, 1), (2, 2), (2, 1)] {
-            assert_eq!(
-                ChromaLayout::of(&textured(across, down)),
-                Some(ChromaLayout { across, down }),
-                "{across} × {down}"
-            );
-        }
-        // Grey all over: nothing to tell it by.
-        let flat = Frame {
-            width: 64,
-            height: 48,
-            bgr: vec![128; 64 * 48 * 3],
-        };
-        assert_eq!(ChromaLayout::of(&flat), None);
-        let tiny = Frame {
-            width: 2,
-            height: 2,
-            bgr: vec![128; 12],
-        };
-        assert_eq!(ChromaLayout::of(&tiny), None);
-    }
-
-    /// Interpolating what is already each pixel's own changes nothing but rounding,
-    /// and the luma is kept.
-    #[test]
-    fn interpolated_colour_keeps_luma_and_smooth_chroma() {
-        let frame = textured(2, 2);
-        let layout = ChromaLayout { across: 2, down: 2 };
-        let patch = ChromaPatch::new(&frame, layout, (0, 0), (63, 47));
-        let luma = |c: [f64; 3]| KR * c[0] + (1.0 - KR - KB) * c[1] + KB * c[2];
-        for (u, v) in [(0, 0), (5, 7), (33, 20), (63, 47), (62, 1)] {
-            let p = ((v * 64 + u) * 3) as usize;
-            let own = rgb_of(&frame.bgr[p..p + 3]);
-            let got = patch.rgb(&frame, u, v).expect("inside");
-            assert!((luma(got) - luma(own)).abs() < 1e-9, "({u}, {v})");
-        }
-        // Pixel (9, 10) lies a quarter of the way across from block (4, ·)'s
-        // centre (x = 8.5) to block (5, ·)'s, and three quarters of the way down
-        // from block (·, 4)'s (y = 8.5) to block (·, 5)'s.
-        let at = |u: usize, v: usize| chroma_of(rgb_of(&frame.bgr[(v * 64 + u) * 3..][..3]));
-        let c = chroma_of(patch.rgb(&frame, 9, 10).expect("inside"));
-        for (k, got) in c.iter().enumerate() {
-            let upper = 0.75 * at(8, 8)[k] + 0.25 * at(10, 8)[k];
-            let lower = 0.75 * at(8, 10)[k] + 0.25 * at(10, 10)[k];
-            let want = 0.25 * upper + 0.75 * lower;
-            // Within the bytes' rounding (a block's chroma is its pixels' mean).
-            assert!((got - want).abs() < 0.6, "chroma {k}: {got} against {want}");
-        }
-    }
-
-    /// Through this machine's own H.264 encoder and decoder (what `synth` writes):
-    /// a yellow band 7 px wide across and down, slid over 2 px in 16 steps.
-    #[test]
-    fn repeated_chroma_interpolated_puts_a_band_through_the_codec_where_it_is() {
-        use crate::video::{Codec, FrameSink, FrameSource};
-        let (w, h) = (160u32, 96u32);
-        let (band, floor) = ([242.0, 194.0, 0.0], [180.0, 165.0, 140.0]);
-        let width = 7.0;
-        let places: Vec<f64> = (0..16).map(|k| 2.0 * f64::from(k) / 16.0).collect();
-        let dir = tempfile::tempdir().expect("temporary folder");
-        let path = dir.path().join("bands.mp4");
-        let mut sink = FrameSink::create(&path, Codec::Avc1, 30.0, w, h).expect("writer");
-        for &shift in &places {
-            let mut bgr = vec![0u8; (w * h * 3) as usize];
-            for v in 0..h {
-                for u in 0..w {
-                    // Upper half: a band down the frame from x = 70 + shift; lower
-                    // half: one across from y = 60 + shift.
-                    let (at, from) = if v < 48 {
-                        (f64::from(u), 70.0 + shift)
-                    } else {
-                        (f64::from(v), 60.0 + shift)
-                    };
-                    let cover = ((at + 1.0).min(from + width) - at.max(from)).clamp(0.0, 1.0);
-                    let p = ((v * w + u) * 3) as usize;
-                    for k in 0..3 {
-                        let c = cover * band[k] + (1.0 - cover) * floor[k];
-                        bgr[p + 2 - k] = c.round() as u8;
-                    }
-                }
-            }
-            sink.write(&Frame {
-                width: w,
-                height: h,
-                bgr,
-            })
-            .expect("frame written");
-        }
-        sink.finish().expect("video closed");
-        let mut source = FrameSource::open(&path).expect("video read");
-        let table = ColourTable::new(&[YELLOW]);
-        let (mut raw, mut interpolated) = (0.0, 0.0);
-        for &shift in &places {
-            let frame = source.next_frame().expect("decoded").expect("a frame");
-            let layout = ChromaLayout::of(&frame).expect("colour detail enough");
-            assert_eq!(layout, ChromaLayout { across: 2, down: 2 });
-            // Pixel u covers u .. u + 1: the band's centre in pixel-centre terms.
-            let middle = shift + width / 2.0 - 0.5;
-            for (start, truth, pick) in [
-                (Point2::new((70.0 + middle).round(), 24.0), 70.0 + middle, 0),
-                (Point2::new(80.0, (60.0 + middle).round()), 60.0 + middle, 1),
-            ] {
-                let found = refine_centre(&frame, &table, 1, start, 14.0, 5).expect("band found");
-                for (sum, layout) in [(&mut raw, ChromaLayout::FULL), (&mut interpolated, layout)] {
-                    let c = soften(&frame, &table, 1, found, 14.0, layout).centre;
-                    *sum += (c[pick] - truth).powi(2);
-                }
-            }
-        }
-        let n = 2.0 * places.len() as f64;
-        let (raw, interpolated) = ((raw / n).sqrt(), (interpolated / n).sqrt());
-        #[allow(clippy::print_stderr)]
-        {
-            eprintln!("band centre through H.264: {raw:.3} px as decoded, {interpolated:.3} px interpolated");
-        }
-        // Measured: 0.145 px as decoded (a sawtooth of ±0.2 px over each 2 px),
-        // 0.076 px interpolated.
-        assert!(
-            interpolated < 0.6 * raw,
-            "{interpolated:.3} against {raw:.3} px"
-        );
-        assert!(interpolated < 0.11, "{interpolated:.3} px");
+        assert_eq!(soften(&frame, &table, 1, far, 1.0), far);
     }
 }

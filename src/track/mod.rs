@@ -17,7 +17,7 @@ use crate::model::predict::{self, BodySamples};
 use crate::video::{Frame, FrameSource};
 
 use body::{BandObservation, BodyFit, BodyModel, BodyState, FitSettings, Rest, Search};
-use colour::{ChromaLayout, ColourTable};
+use colour::ColourTable;
 
 /// Frames a band may go unseen and still be reported (its position from the body
 /// fit, status `interpolated`); longer gaps are left out and reported.
@@ -134,9 +134,6 @@ pub struct Tracker {
     /// Frames the tracker had to start over.
     pub restarts: usize,
     last_attempt: Option<u64>,
-    /// How the video holds its colour ([`ChromaLayout::of`] the first frame with
-    /// colour detail enough to tell; each pixel its own until then).
-    chroma: Option<ChromaLayout>,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -366,7 +363,6 @@ impl Tracker {
             band_area_m2,
             restarts: 0,
             last_attempt: None,
-            chroma: None,
         })
     }
 
@@ -471,10 +467,8 @@ impl Tracker {
         radius: f64,
         min_pixels: usize,
     ) -> Option<colour::Refined> {
-        colour::refine_centre(frame, &self.table, class, start, radius, min_pixels).map(|found| {
-            let layout = self.chroma.unwrap_or(ChromaLayout::FULL);
-            colour::soften(frame, &self.table, class, found, radius, layout)
-        })
+        colour::refine_centre(frame, &self.table, class, start, radius, min_pixels)
+            .map(|found| colour::soften(frame, &self.table, class, found, radius))
     }
 
     /// The bands of `frame` found near where `state` puts them.
@@ -849,9 +843,6 @@ impl Tracker {
 
     /// Tracks one frame.
     pub fn process(&mut self, frame: &Frame, index: u64, time_s: f64) -> FrameTrack {
-        if self.chroma.is_none() {
-            self.chroma = ChromaLayout::of(frame);
-        }
         let n = self.model.band_s.len();
         let mut lost = FrameTrack {
             frame: index,
@@ -1414,7 +1405,6 @@ mod tests {
             focal_px,
             restarts: 0,
             last_attempt: None,
-            chroma: None,
         }
     }
 
