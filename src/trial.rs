@@ -399,12 +399,7 @@ pub fn run(
         .collect();
     let mut whole_cycles = 0;
     let velocity = frequency.and_then(|(f, _)| {
-        // The cycle velocity hangs on a frame at each cycle end alone: there, a
-        // doubtful frame's centroid is taken from the frames fitted well around it
-        // however near them it lies (on the sidewinding sample started at 1.5 s, a
-        // doubtful cycle end kept 0.47 cm off put the velocity 1.2 % off).
-        let ends = motion::trusted_path(&filled, &trusted, period, 0.0);
-        let (v, std, cycles, whole) = motion::cycle_velocity_covered(&ends, &covered, fps, f)?;
+        let (v, std, cycles, whole) = motion::cycle_velocity_covered(&path, &covered, fps, f)?;
         whole_cycles = whole;
         Some(CycleVelocity {
             vx: v.x,

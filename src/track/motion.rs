@@ -22,9 +22,7 @@
 //!   frames fitted well around it. (On the sidewinding sample at 30°, a frame or a
 //!   few per cycle put the centroid 4 to 17 cm off; with the clip started at 0.5 s,
 //!   where they fall on the cycles' ends, the velocity was 1.3 cm/s, 5 %, off the
-//!   truth.) The main job takes it so for every doubtful frame, not only for those
-//!   far off (as the smoothed velocity does): a doubtful cycle end 0.5 cm off, kept,
-//!   with the clip started at 1.5 s put the velocity 0.29 cm/s (1.2 %) off.
+//!   truth.)
 
 use nalgebra::{Point2, Vector2};
 
