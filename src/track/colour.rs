@@ -24,9 +24,9 @@
 //! - [`soften`] then takes the centre and shape the body fit sees from the same
 //!   window with every pixel weighed by how much of the band colour it holds
 //!   ([`ColourTable::membership`]): a ramp in the saturation share rather than the
-//!   class test's step, so that a band's rim, blurred over two or three pixels by
-//!   video's half-resolution colour (4:2:0) and its compression, counts in
-//!   proportion instead of all or nothing as it falls either side of a threshold.
+//!   class test's step, so that a band's rim, coarsened by video's half-resolution
+//!   colour (4:2:0) and blurred by its compression, counts in proportion instead of
+//!   all or nothing as it falls either side of a threshold.
 //!
 //! [`covered_centre`] then gives the centre a band's floor point is taken from: its
 //! pixels, and the pixels at its rim by how much of the band each holds
@@ -388,10 +388,12 @@ fn disc_row(cx: f64, dv2: f64, r2: f64, lo: i64, hi: i64) -> Option<(i64, i64)> 
 /// class test's.
 ///
 /// Why: the class test is a step at a saturation share of [`MIN_SATURATION_SHARE`].
-/// Video keeps colour at half resolution (4:2:0) and compresses it, so a band's rim
-/// is a ramp two or three pixels wide, and which of its pixels pass the step moves
-/// with where the band falls on the pixel grid. A weight that rises with the share
-/// counts the rim in proportion. Measured on the synthetic trials (README,
+/// Video keeps colour at half resolution (4:2:0) and compresses it; FFmpeg's
+/// conversion to BGR, which OpenCV uses, repeats each chroma value over its 2 × 2
+/// block (measured on the synthetic clips: pixels within a block differ in chroma
+/// by 0.003 levels on average, against 0.5–0.7 between blocks). Which rim pixels
+/// pass the step moves with where the band falls on the pixel grid. A weight that
+/// rises with the share counts the rim more nearly in proportion. Measured on the synthetic trials (README,
 /// Accuracy): the raised helical head 4.3–5.1 → 3.6–4.2 mm RMS at 30°, 4.8 → 3.8
 /// on the helical sample.
 pub fn soften(
@@ -892,7 +894,9 @@ mod tests {
     /// each pixel mixed by how much of it the band covers (8 × 8 samples), then its
     /// colour kept at half resolution as H.264 video keeps it: each pixel keeps its
     /// own luma (BT.601), its chroma the 2 × 2 blocks' means interpolated bilinearly
-    /// between the blocks' centres, as a decoder brings it back.
+    /// between the blocks' centres, as an interpolating decoder brings it back (this
+    /// machine's FFmpeg conversion repeats each block's value instead: see the
+    /// comment at the end of the test below).
     fn band_in_4_2_0(centre: Point2<f64>) -> Frame {
         let (w, h) = (32u32, 32u32);
         let floor = [150.0, 138.0, 122.0];
@@ -992,8 +996,9 @@ mod tests {
         // Measured: 0.184 px by the class test, 0.038 px soft. The class test
         // moves by up to a third of a pixel with where the rim falls on the grid:
         // a rim pixel's interpolated chroma passes the step or not. The ramp counts
-        // it by its share (with nearest-neighbour chroma instead, blockier than
-        // decoders give: 0.415 and 0.333 px).
+        // it by its share. With each block's chroma repeated instead, as FFmpeg's
+        // conversion to BGR here gives it, 0.415 and 0.333 px: the ramp gains less
+        // there (README, Accuracy: the chroma interpolation tried and dropped).
         assert!(
             soft < 0.5 * hard,
             "soft {soft:.3} px against the class test's {hard:.3} px"
