@@ -140,6 +140,139 @@ pub fn look_back(tracker: &Tracker, mut held: Vec<Held>) -> Vec<Held> {
     held
 }
 
+/// Most doubtful frames in a row held back for [`retrack_back`] (their pictures
+/// kept: 33 MB at 1280 × 720); a longer run is fitted again from the frame after
+/// its first this many.
+pub const MAX_HELD_DOUBTFUL: usize = 12;
+
+/// Speed (body lengths per second) that a band's motion from one frame to the next
+/// is measured against when [`retrack_back`] picks between two records of a frame:
+/// bands moving this fast between two frames cost as much as a frame with none of
+/// its bands explained (4 px², [`track::record_score`]'s units). The choice hardly
+/// depends on it: the records it tells apart jump by a tenth of the body or more.
+/// On the 29-clip study set, 0.25, 0.5 and 1 gave the same worst bands within
+/// 2 mm on every clip.
+pub const PLAUSIBLE_SPEED: f64 = 0.5;
+
+/// What a frame whose body was not found costs in [`retrack_back`]'s choice: more
+/// than a fit leaving every band unexplained (4 px²).
+const LOST_COST: f64 = 8.0;
+
+/// How far the bands moved from record `a` to record `b`: the RMS over the bands
+/// both place of their floor points' displacement (floor units); `None` where they
+/// share none.
+fn band_motion(a: &FrameTrack, b: &FrameTrack) -> Option<f64> {
+    let (sum, count) = a
+        .bands
+        .iter()
+        .zip(&b.bands)
+        .filter_map(|(x, y)| Some((x.as_ref()?.floor - y.as_ref()?.floor).norm_squared()))
+        .fold((0.0, 0usize), |(s, n), d| (s + d, n + 1));
+    (count > 0).then(|| (sum / count as f64).sqrt())
+}
+
+/// A run of doubtful frames, `held`, fitted again backwards from the body the
+/// `tracker` has now (that of the frame just after them, `after`; a copy of the
+/// tracker going back in time, fresh starts and all; a single frame is fitted again
+/// from that state alone, [`Tracker::revisit`]). Each frame then has two records,
+/// the one followed forwards and the one followed backwards, and the run takes the
+/// sequence of them that costs least: each record's [`track::record_score`] plus,
+/// between consecutive records (from `before`, the frame before the run, to
+/// `after`), the bands' motion measured against [`PLAUSIBLE_SPEED`] (`per_frame`:
+/// that speed's share of a frame, in floor units), squared, times 4 px². A body lost
+/// over a few frames (a raised tail swept across the body, the mirror-image shape
+/// taken) is often found again a few frames later, and followed back through them
+/// from there; where both directions explain a frame about as well, the one whose
+/// bands do not jump is the body's.
+pub fn retrack_back(
+    tracker: &Tracker,
+    before: Option<&FrameTrack>,
+    after: &FrameTrack,
+    per_frame: f64,
+    mut held: Vec<Held>,
+) -> Vec<Held> {
+    let n = held.len();
+    let mut backward: Vec<Option<FrameTrack>> = vec![None; n];
+    if let [(frame, track)] = held.as_slice() {
+        backward[0] = tracker.revisit(frame, track);
+    } else if let Some(anchor) = tracker.state() {
+        let mut back = tracker.clone();
+        back.resume_from(anchor.clone());
+        for (k, (frame, track)) in held.iter().enumerate().rev() {
+            backward[k] = Some(back.process(frame, track.frame, track.time_s));
+        }
+    }
+    let forward: Vec<&FrameTrack> = held.iter().map(|(_, t)| t).collect();
+    let take = least_jumping(&forward, &backward, before, after, per_frame);
+    for ((held, back), take) in held.iter_mut().zip(backward).zip(take) {
+        if let (true, Some(record)) = (take, back) {
+            held.1 = record;
+        }
+    }
+    held
+}
+
+/// [`retrack_back`]'s choice: for each frame of a run, whether its `backward` record
+/// (where it has one, with the body found) is taken over its `forward` one, so that
+/// the run costs least:
+/// each record's [`track::record_score`] ([`LOST_COST`] for a frame lost) plus, between
+/// consecutive records (`before` the run to its first, its last to `after`), 4 px²
+/// times the square of the bands' motion ([`band_motion`]) over `per_frame`.
+fn least_jumping(
+    forward: &[&FrameTrack],
+    backward: &[Option<FrameTrack>],
+    before: Option<&FrameTrack>,
+    after: &FrameTrack,
+    per_frame: f64,
+) -> Vec<bool> {
+    let n = forward.len();
+    let record = |k: usize, c: usize| {
+        if c == 0 {
+            Some(forward[k])
+        } else {
+            // A frame lost backwards is no candidate: it would pass for free
+            // between records whose bands jump.
+            backward[k].as_ref().filter(|r| r.fit_rms_px.is_some())
+        }
+    };
+    let cost = |r: &FrameTrack| track::record_score(r).unwrap_or(LOST_COST);
+    let jump = |a: &FrameTrack, b: &FrameTrack| {
+        band_motion(a, b).map_or(0.0, |d| 4.0 * (d / per_frame.max(1e-12)).powi(2))
+    };
+    // Least cost of the run up to frame k ending in its forward (0) or backward (1)
+    // record, and which record of frame k - 1 that came from.
+    let mut best: Vec<[(f64, usize); 2]> = Vec::with_capacity(n);
+    for k in 0..n {
+        let mut here = [(f64::INFINITY, 0); 2];
+        for (c, slot) in here.iter_mut().enumerate() {
+            let Some(r) = record(k, c) else { continue };
+            let own = cost(r);
+            *slot = match k.checked_sub(1) {
+                None => (own + before.map_or(0.0, |b| jump(b, r)), 0),
+                Some(j) => (0..2)
+                    .filter_map(|p| {
+                        let prev = record(j, p)?;
+                        Some((best[j][p].0 + own + jump(prev, r), p))
+                    })
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .unwrap_or((f64::INFINITY, 0)),
+            };
+        }
+        best.push(here);
+    }
+    let mut take = vec![false; n];
+    let Some(last) = best.last() else {
+        return take;
+    };
+    let end = |c: usize| record(n - 1, c).map_or(f64::INFINITY, |r| last[c].0 + jump(r, after));
+    let mut c = usize::from(end(1) < end(0));
+    for k in (0..n).rev() {
+        take[k] = c == 1;
+        c = best[k][c].1;
+    }
+    take
+}
+
 impl Trial {
     /// Share of band positions that were detected (not interpolated, not missing).
     pub fn detected_fraction(&self) -> f64 {
@@ -200,9 +333,9 @@ pub fn run(
     }
     let mut frames = Vec::new();
     // The clip's first frames wait for the start-up look-back (up to the first audit,
-    // or STARTUP_BYTES of pictures); after them, a doubtful frame waits one frame
-    // (its picture kept) to be fitted again from the next frame's state
-    // ([`Tracker::revisit`]) before it is reported.
+    // or STARTUP_BYTES of pictures); after them, a run of doubtful frames waits (its
+    // pictures kept) to be fitted again backwards from the frame after it
+    // ([`retrack_back`]) before it is reported.
     let mut startup: Option<Vec<Held>> = Some(Vec::new());
     // The tracker's restarts after the first frame: without one in the start-up
     // frames, the last of them follows the first one's shape, and fitting them again
@@ -215,7 +348,9 @@ pub fn run(
             held
         }
     };
-    let mut pending: Option<(Frame, FrameTrack)> = None;
+    let mut pending: Vec<Held> = Vec::new();
+    // PLAUSIBLE_SPEED's share of a frame (floor units), once the frame rate is known.
+    let body_length = robot.geometry().total_length() / metres;
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
         if calibrated.is_none() {
             calibrated = Some(setup(&frame)?);
@@ -247,13 +382,17 @@ pub fn run(
             }
             return Ok(());
         }
-        if let Some((earlier, track)) = pending.take() {
-            let track = tracker.revisit(&earlier, &track).unwrap_or(track);
-            on_frame(&earlier, &track, info, calibration)?;
-            frames.push(track);
+        let doubtful = Tracker::doubtful(&tracked);
+        let per_frame = PLAUSIBLE_SPEED * body_length / info.fps;
+        if !pending.is_empty() && (!doubtful || pending.len() >= MAX_HELD_DOUBTFUL) {
+            let run = std::mem::take(&mut pending);
+            for (earlier, track) in retrack_back(tracker, frames.last(), &tracked, per_frame, run) {
+                on_frame(&earlier, &track, info, calibration)?;
+                frames.push(track);
+            }
         }
-        if Tracker::doubtful(&tracked) {
-            pending = Some((frame, tracked));
+        if doubtful {
+            pending.push((frame, tracked));
         } else {
             on_frame(&frame, &tracked, info, calibration)?;
             frames.push(tracked);
@@ -266,9 +405,11 @@ pub fn run(
             frames.push(track);
         }
     }
-    if let (Some((earlier, track)), Some((calibration, _))) = (pending, calibrated.as_ref()) {
-        on_frame(&earlier, &track, &info, calibration)?;
-        frames.push(track);
+    if let Some((calibration, _)) = calibrated.as_ref() {
+        for (earlier, track) in pending {
+            on_frame(&earlier, &track, &info, calibration)?;
+            frames.push(track);
+        }
     }
     let Some((calibration, tracker)) = calibrated else {
         return Err(Error::Video {
@@ -372,7 +513,6 @@ pub fn run(
     // off the path the frames fitted well around it trace taken from them
     // ([`motion::trusted_path`]): the cycle velocity hangs on the centroid at the
     // cycles' ends alone.
-    let body_length = robot.geometry().total_length() / metres;
     let period = frequency.map(|(f, _)| (fps / f).round() as usize);
     let path = motion::trusted_path(&filled, &trusted, period, MISFIT_SHARE * body_length);
     let off_path: Vec<bool> = (0..frames.len())
@@ -457,4 +597,105 @@ fn band_gaps(frames: &[FrameTrack]) -> usize {
             )
         })
         .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+
+    /// A record of frame `frame`: three bands along x from `x` (floor units), fitted
+    /// to `rms` px with every band detected (`None`: the body not found).
+    fn record(frame: u64, x: f64, rms: Option<f64>) -> FrameTrack {
+        let band = |i: usize| track::BandTrack {
+            pixel: Point2::new(0.0, 0.0),
+            floor: Point3::new(x + i as f64, 0.0, 0.0),
+            status: track::BandStatus::Detected,
+            contact: true,
+            height_sd: None,
+            floor_sd: None,
+        };
+        FrameTrack {
+            frame,
+            time_s: frame as f64 / 30.0,
+            bands: (0..3).map(|i| rms.map(|_| band(i))).collect(),
+            centroid: rms.map(|_| Point2::new(x + 1.0, 0.0)),
+            contacts: rms.map(|_| 1),
+            fit_rms_px: rms,
+            tipping: false,
+        }
+    }
+
+    #[test]
+    fn a_record_whose_bands_jump_gives_way_to_one_that_explains_its_frame_a_little_worse() {
+        let before = record(0, 0.0, Some(0.3));
+        let after = record(4, 0.4, Some(0.3));
+        // Forwards, frame 2 was fitted 30 units off (a tail taken the mirror way) and
+        // explains its bands better than the backward record, which follows on.
+        let forward = [
+            record(1, 0.1, Some(0.9)),
+            record(2, 30.0, Some(0.5)),
+            record(3, 0.3, Some(0.9)),
+        ];
+        let backward = [None, Some(record(2, 0.2, Some(0.9))), None];
+        let refs: Vec<&FrameTrack> = forward.iter().collect();
+        assert_eq!(
+            least_jumping(&refs, &backward, Some(&before), &after, 1.0),
+            [false, true, false]
+        );
+        // Where neither jumps, the better explanation is kept, whichever way it came.
+        let backward = [
+            Some(record(1, 0.1, Some(0.5))),
+            Some(record(2, 0.2, Some(0.9))),
+            Some(record(3, 0.3, Some(0.95))),
+        ];
+        let forward = [
+            record(1, 0.1, Some(0.9)),
+            record(2, 0.2, Some(0.5)),
+            record(3, 0.3, Some(0.9)),
+        ];
+        let refs: Vec<&FrameTrack> = forward.iter().collect();
+        assert_eq!(
+            least_jumping(&refs, &backward, Some(&before), &after, 1.0),
+            [true, false, false]
+        );
+    }
+
+    #[test]
+    fn a_frame_lost_forwards_takes_its_backward_record_and_a_run_without_one_keeps_its_own() {
+        let before = record(0, 0.0, Some(0.3));
+        let after = record(3, 0.3, Some(0.3));
+        let forward = [record(1, 0.1, None), record(2, 0.2, Some(1.0))];
+        let refs: Vec<&FrameTrack> = forward.iter().collect();
+        let backward = [Some(record(1, 0.1, Some(1.2))), None];
+        assert_eq!(
+            least_jumping(&refs, &backward, Some(&before), &after, 1.0),
+            [true, false]
+        );
+        assert_eq!(
+            least_jumping(&refs, &[None, None], None, &after, 1.0),
+            [false, false]
+        );
+        // A frame lost backwards is not taken, however far the bands jump forwards.
+        let forward = [record(1, 30.0, Some(0.5)), record(2, 0.2, Some(0.5))];
+        let refs: Vec<&FrameTrack> = forward.iter().collect();
+        let backward = [Some(record(1, 0.0, None)), None];
+        assert_eq!(
+            least_jumping(&refs, &backward, Some(&before), &after, 1.0),
+            [false, false]
+        );
+        assert!(least_jumping(&[], &[], None, &after, 1.0).is_empty());
+    }
+
+    #[test]
+    fn band_motion_is_the_rms_displacement_of_the_bands_both_records_place() {
+        let a = record(0, 0.0, Some(0.3));
+        let mut b = record(1, 3.0, Some(0.3));
+        assert!((band_motion(&a, &b).unwrap() - 3.0).abs() < 1e-12);
+        b.bands[0] = None;
+        b.bands[1] = None;
+        b.bands[2].as_mut().unwrap().floor.y = 4.0;
+        assert!((band_motion(&a, &b).unwrap() - 5.0).abs() < 1e-12);
+        assert_eq!(band_motion(&a, &record(1, 0.0, None)), None);
+    }
 }
