@@ -111,39 +111,50 @@ pub type Held = (Frame, FrameTrack);
 
 /// The start-up look-back: the clip's first frames, `held`, tracked again backwards
 /// from the body of the last of them, the `tracker`'s now (a copy of the tracker
-/// going back in time, fresh starts and all); a frame's backward record replaces its
-/// first one where it explains the frame as well within [`track::LOOK_BACK_MARGIN`]
-/// or better. The first frame's
+/// going back in time, fresh starts and all); the frames then take their forward or
+/// backward records as [`least_jumping`] picks them, a backward record's score
+/// lowered by [`track::LOOK_BACK_MARGIN`] (of two explanations as good, the one
+/// continuous with the audited frame). The first frame's
 /// fresh start has no history to go by and can land in the wrong one of two shapes
 /// that look alike, or lose a fast tip; the track then follows that until an audit
 /// (a fresh start every [`track::AUDIT_INTERVAL`] frames) finds the right one, and
 /// the first gait cycle starts on the first frame. Run only where the tracker started
 /// over after the first frame (without that, the last frame's body is the first
 /// one's, followed).
-pub fn look_back(tracker: &Tracker, mut held: Vec<Held>) -> Vec<Held> {
-    if let Some(anchor) = tracker.state().filter(|_| !held.is_empty()) {
-        let mut backward = tracker.clone();
-        backward.resume_from(anchor.clone());
-        for k in (0..held.len() - 1).rev() {
-            let (frame, track) = &mut held[k];
-            let again = backward.process(frame, track.frame, track.time_s);
-            let better = match (track::record_score(&again), track::record_score(track)) {
-                (Some(a), Some(b)) => a < b + track::LOOK_BACK_MARGIN,
-                (Some(_), None) => true,
-                (None, _) => false,
-            };
-            if better {
-                *track = again;
-            }
+pub fn look_back(tracker: &Tracker, mut held: Vec<Held>, per_frame: f64) -> Vec<Held> {
+    let Some(anchor) = tracker.state().filter(|_| held.len() > 1) else {
+        return held;
+    };
+    let n = held.len() - 1;
+    let mut back = tracker.clone();
+    back.resume_from(anchor.clone());
+    let mut backward: Vec<Option<FrameTrack>> = vec![None; n];
+    for k in (0..n).rev() {
+        let (frame, track) = &held[k];
+        backward[k] = Some(back.process(frame, track.frame, track.time_s));
+    }
+    let forward: Vec<&FrameTrack> = held[..n].iter().map(|(_, t)| t).collect();
+    let after = &held[n].1;
+    let take = least_jumping(
+        &forward,
+        &backward,
+        None,
+        after,
+        per_frame,
+        track::LOOK_BACK_MARGIN,
+    );
+    for ((held, back), take) in held.iter_mut().zip(backward).zip(take) {
+        if let (true, Some(record)) = (take, back) {
+            held.1 = record;
         }
     }
     held
 }
 
-/// Most doubtful frames in a row held back for [`retrack_back`] (their pictures
-/// kept: 33 MB at 1280 × 720); a longer run is fitted again from the frame after
-/// its first this many.
-pub const MAX_HELD_DOUBTFUL: usize = 12;
+/// Most frames not fitted well ([`Tracker::trusted`]) in a row held back for
+/// [`retrack_back`] (their pictures kept: 33 MB at 1280 × 720); a longer run is
+/// fitted again from the frame after its first this many.
+pub const MAX_HELD_UNTRUSTED: usize = 12;
 
 /// Speed (body lengths per second) that a band's motion from one frame to the next
 /// is measured against when [`retrack_back`] picks between two records of a frame:
@@ -151,7 +162,7 @@ pub const MAX_HELD_DOUBTFUL: usize = 12;
 /// its bands explained (4 px², [`track::record_score`]'s units). The choice hardly
 /// depends on it: the records it tells apart jump by a tenth of the body or more.
 /// On the 29-clip study set, 0.25, 0.5 and 1 gave the same worst bands within
-/// 2 mm on every clip.
+/// 0.6 mm on every clip.
 pub const PLAUSIBLE_SPEED: f64 = 0.5;
 
 /// What a frame whose body was not found costs in [`retrack_back`]'s choice: more
@@ -171,7 +182,8 @@ fn band_motion(a: &FrameTrack, b: &FrameTrack) -> Option<f64> {
     (count > 0).then(|| (sum / count as f64).sqrt())
 }
 
-/// A run of doubtful frames, `held`, fitted again backwards from the body the
+/// A run of frames not fitted well (doubtful, or more than two bands unseen:
+/// not [`Tracker::trusted`]), `held`, fitted again backwards from the body the
 /// `tracker` has now (that of the frame just after them, `after`; a copy of the
 /// tracker going back in time, fresh starts and all; a single frame is fitted again
 /// from that state alone, [`Tracker::revisit`]). Each frame then has two records,
@@ -203,7 +215,7 @@ pub fn retrack_back(
         }
     }
     let forward: Vec<&FrameTrack> = held.iter().map(|(_, t)| t).collect();
-    let take = least_jumping(&forward, &backward, before, after, per_frame);
+    let take = least_jumping(&forward, &backward, before, after, per_frame, 0.0);
     for ((held, back), take) in held.iter_mut().zip(backward).zip(take) {
         if let (true, Some(record)) = (take, back) {
             held.1 = record;
@@ -213,26 +225,30 @@ pub fn retrack_back(
 }
 
 /// [`retrack_back`]'s choice: for each frame of a run, whether its `backward` record
-/// (where it has one, with the body found) is taken over its `forward` one, so that
-/// the run costs least:
+/// (where it has one) is taken over its `forward` one, so that the run costs least
+/// (a record that lost the body is taken only where the other did too):
 /// each record's [`track::record_score`] ([`LOST_COST`] for a frame lost) plus, between
 /// consecutive records (`before` the run to its first, its last to `after`), 4 px²
-/// times the square of the bands' motion ([`band_motion`]) over `per_frame`.
+/// times the square of the bands' motion ([`band_motion`]) over `per_frame`; a
+/// backward record's score is lowered by `bias`.
 fn least_jumping(
     forward: &[&FrameTrack],
     backward: &[Option<FrameTrack>],
     before: Option<&FrameTrack>,
     after: &FrameTrack,
     per_frame: f64,
+    bias: f64,
 ) -> Vec<bool> {
     let n = forward.len();
+    // A lost record is no candidate where the other record of its frame found the
+    // body: it would pass for free between records whose bands jump.
+    let found = |r: &&FrameTrack| r.fit_rms_px.is_some();
     let record = |k: usize, c: usize| {
+        let back = backward[k].as_ref().filter(found);
         if c == 0 {
-            Some(forward[k])
+            Some(forward[k]).filter(|f| found(f) || back.is_none())
         } else {
-            // A frame lost backwards is no candidate: it would pass for free
-            // between records whose bands jump.
-            backward[k].as_ref().filter(|r| r.fit_rms_px.is_some())
+            back
         }
     };
     let cost = |r: &FrameTrack| track::record_score(r).unwrap_or(LOST_COST);
@@ -246,7 +262,7 @@ fn least_jumping(
         let mut here = [(f64::INFINITY, 0); 2];
         for (c, slot) in here.iter_mut().enumerate() {
             let Some(r) = record(k, c) else { continue };
-            let own = cost(r);
+            let own = cost(r) - if c == 1 { bias } else { 0.0 };
             *slot = match k.checked_sub(1) {
                 None => (own + before.map_or(0.0, |b| jump(b, r)), 0),
                 Some(j) => (0..2)
@@ -333,7 +349,7 @@ pub fn run(
     }
     let mut frames = Vec::new();
     // The clip's first frames wait for the start-up look-back (up to the first audit,
-    // or STARTUP_BYTES of pictures); after them, a run of doubtful frames waits (its
+    // or STARTUP_BYTES of pictures); after them, a run of frames not fitted well waits (its
     // pictures kept) to be fitted again backwards from the frame after it
     // ([`retrack_back`]) before it is reported.
     let mut startup: Option<Vec<Held>> = Some(Vec::new());
@@ -341,16 +357,16 @@ pub fn run(
     // frames, the last of them follows the first one's shape, and fitting them again
     // from it would find the same.
     let mut restarts_at_first: Option<usize> = None;
-    let release = |tracker: &Tracker, held: Vec<Held>, first: Option<usize>| {
+    // PLAUSIBLE_SPEED's share of a frame (floor units), once the frame rate is known.
+    let body_length = robot.geometry().total_length() / metres;
+    let release = |tracker: &Tracker, held: Vec<Held>, first: Option<usize>, fps: f64| {
         if first.is_some_and(|first| tracker.restarts > first) {
-            look_back(tracker, held)
+            look_back(tracker, held, PLAUSIBLE_SPEED * body_length / fps)
         } else {
             held
         }
     };
     let mut pending: Vec<Held> = Vec::new();
-    // PLAUSIBLE_SPEED's share of a frame (floor units), once the frame rate is known.
-    let body_length = robot.geometry().total_length() / metres;
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
         if calibrated.is_none() {
             calibrated = Some(setup(&frame)?);
@@ -375,23 +391,23 @@ pub fn run(
             let audited = held.len() > 1 && index % track::AUDIT_INTERVAL == 0;
             if audited || (held.len() + 1) * bytes > STARTUP_BYTES {
                 let held = startup.take().unwrap_or_default();
-                for (earlier, track) in release(tracker, held, restarts_at_first) {
+                for (earlier, track) in release(tracker, held, restarts_at_first, info.fps) {
                     on_frame(&earlier, &track, info, calibration)?;
                     frames.push(track);
                 }
             }
             return Ok(());
         }
-        let doubtful = Tracker::doubtful(&tracked);
+        let untrusted = !Tracker::trusted(&tracked);
         let per_frame = PLAUSIBLE_SPEED * body_length / info.fps;
-        if !pending.is_empty() && (!doubtful || pending.len() >= MAX_HELD_DOUBTFUL) {
+        if !pending.is_empty() && (!untrusted || pending.len() >= MAX_HELD_UNTRUSTED) {
             let run = std::mem::take(&mut pending);
             for (earlier, track) in retrack_back(tracker, frames.last(), &tracked, per_frame, run) {
                 on_frame(&earlier, &track, info, calibration)?;
                 frames.push(track);
             }
         }
-        if doubtful {
+        if untrusted {
             pending.push((frame, tracked));
         } else {
             on_frame(&frame, &tracked, info, calibration)?;
@@ -400,7 +416,7 @@ pub fn run(
         Ok(())
     })?;
     if let (Some(held), Some((calibration, tracker))) = (startup, calibrated.as_ref()) {
-        for (earlier, track) in release(tracker, held, restarts_at_first) {
+        for (earlier, track) in release(tracker, held, restarts_at_first, info.fps) {
             on_frame(&earlier, &track, &info, calibration)?;
             frames.push(track);
         }
@@ -640,7 +656,7 @@ mod tests {
         let backward = [None, Some(record(2, 0.2, Some(0.9))), None];
         let refs: Vec<&FrameTrack> = forward.iter().collect();
         assert_eq!(
-            least_jumping(&refs, &backward, Some(&before), &after, 1.0),
+            least_jumping(&refs, &backward, Some(&before), &after, 1.0, 0.0),
             [false, true, false]
         );
         // Where neither jumps, the better explanation is kept, whichever way it came.
@@ -656,24 +672,24 @@ mod tests {
         ];
         let refs: Vec<&FrameTrack> = forward.iter().collect();
         assert_eq!(
-            least_jumping(&refs, &backward, Some(&before), &after, 1.0),
+            least_jumping(&refs, &backward, Some(&before), &after, 1.0, 0.0),
             [true, false, false]
         );
     }
 
     #[test]
-    fn a_frame_lost_forwards_takes_its_backward_record_and_a_run_without_one_keeps_its_own() {
+    fn a_record_that_lost_the_body_is_taken_only_where_the_other_lost_it_too() {
         let before = record(0, 0.0, Some(0.3));
         let after = record(3, 0.3, Some(0.3));
         let forward = [record(1, 0.1, None), record(2, 0.2, Some(1.0))];
         let refs: Vec<&FrameTrack> = forward.iter().collect();
         let backward = [Some(record(1, 0.1, Some(1.2))), None];
         assert_eq!(
-            least_jumping(&refs, &backward, Some(&before), &after, 1.0),
+            least_jumping(&refs, &backward, Some(&before), &after, 1.0, 0.0),
             [true, false]
         );
         assert_eq!(
-            least_jumping(&refs, &[None, None], None, &after, 1.0),
+            least_jumping(&refs, &[None, None], None, &after, 1.0, 0.0),
             [false, false]
         );
         // A frame lost backwards is not taken, however far the bands jump forwards.
@@ -681,10 +697,18 @@ mod tests {
         let refs: Vec<&FrameTrack> = forward.iter().collect();
         let backward = [Some(record(1, 0.0, None)), None];
         assert_eq!(
-            least_jumping(&refs, &backward, Some(&before), &after, 1.0),
+            least_jumping(&refs, &backward, Some(&before), &after, 1.0, 0.0),
             [false, false]
         );
-        assert!(least_jumping(&[], &[], None, &after, 1.0).is_empty());
+        // And a frame lost forwards takes its backward record however far that jumps.
+        let forward = [record(1, 0.1, None), record(2, 0.2, Some(0.5))];
+        let refs: Vec<&FrameTrack> = forward.iter().collect();
+        let backward = [Some(record(1, 30.0, Some(1.0))), None];
+        assert_eq!(
+            least_jumping(&refs, &backward, Some(&before), &after, 1.0, 0.0),
+            [true, false]
+        );
+        assert!(least_jumping(&[], &[], None, &after, 1.0, 0.0).is_empty());
     }
 
     #[test]

@@ -291,7 +291,8 @@ fn every_band_within_a_cm_of_frame_0s_truth(dir: &Path, record: &FrameTrack) -> 
 
 /// The start-up look-back tracks the clip's first frames again backwards from the last
 /// one's body: a first frame whose fresh start failed is found again, and a frame
-/// between that its first record explains better keeps it.
+/// between that its first record explains better (and whose bands do not jump) keeps
+/// it.
 #[test]
 fn the_first_frames_are_tracked_again_backwards_from_a_later_body() -> TestResult {
     let (dir, mut tracker) = helical_sample_tracker()?;
@@ -306,7 +307,10 @@ fn the_first_frames_are_tracked_again_backwards_from_a_later_body() -> TestResul
     held[0].1 = lost(&held[0].1);
     held[1].1.fit_rms_px = Some(0.0);
     let kept = held[1].1.clone();
-    let out = trial::look_back(&tracker, held);
+    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+    let metres = FloorLayout::load(&dir.join("floor.toml"))?.units.metres();
+    let per_frame = trial::PLAUSIBLE_SPEED * robot.geometry().total_length() / metres / 30.0;
+    let out = trial::look_back(&tracker, held, per_frame);
     assert_eq!(out.len(), 4);
     assert_eq!(
         out[1].1.fit_rms_px, kept.fit_rms_px,
