@@ -439,7 +439,7 @@ fn the_cycle_velocity_does_not_hang_on_the_frames_at_the_cycles_ends() -> TestRe
 
 /// The smoothed velocity (`body.csv`'s `vx, vy`) against the same filter on the true
 /// centroid, frame by frame, on both samples: within 1.5 cm/s RMS on sidewinding and
-/// 0.5 cm/s on helical rolling (measured 0.75 and 0.13). Taken through the frames
+/// 0.5 cm/s on helical rolling (measured 0.95 and 0.12). Taken through the frames
 /// fitted wrong as they were, the sidewinding sample's was 4.95 cm/s RMS off, 17 at
 /// worst. The report's warnings say so where it happens (on sidewinding).
 #[test]
