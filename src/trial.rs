@@ -187,8 +187,10 @@ fn band_motion(a: &FrameTrack, b: &FrameTrack) -> Option<f64> {
 /// `tracker` has now (that of the frame just after them, `after`; a copy of the
 /// tracker going back in time, fresh starts and all; a single frame is fitted again
 /// from that state alone, [`Tracker::revisit`]). Each frame then has two records,
-/// the one followed forwards and the one followed backwards, and the run takes the
-/// sequence of them that costs least: each record's [`track::record_score`] plus,
+/// the one followed forwards and the one followed backwards, and a third where its
+/// fit had one (`alternatives`: the fit its fresh start or its track did not keep,
+/// [`Tracker::take_alternative`]); the run takes the sequence of them that costs
+/// least ([`least_cost_records`]): each record's [`track::record_score`] plus,
 /// between consecutive records (from `before`, the frame before the run, to
 /// `after`), the bands' motion measured against [`PLAUSIBLE_SPEED`] (`per_frame`:
 /// that speed's share of a frame, in floor units), squared, times 4 px². A body lost
@@ -202,6 +204,7 @@ pub fn retrack_back(
     after: &FrameTrack,
     per_frame: f64,
     mut held: Vec<Held>,
+    alternatives: Vec<Option<FrameTrack>>,
 ) -> Vec<Held> {
     let n = held.len();
     let mut backward: Vec<Option<FrameTrack>> = vec![None; n];
@@ -214,11 +217,24 @@ pub fn retrack_back(
             backward[k] = Some(back.process(frame, track.frame, track.time_s));
         }
     }
-    let forward: Vec<&FrameTrack> = held.iter().map(|(_, t)| t).collect();
-    let take = least_jumping(&forward, &backward, before, after, per_frame, 0.0);
-    for ((held, back), take) in held.iter_mut().zip(backward).zip(take) {
-        if let (true, Some(record)) = (take, back) {
-            held.1 = record;
+    let mut others: Vec<Vec<FrameTrack>> = backward
+        .into_iter()
+        .zip(alternatives.into_iter().chain(std::iter::repeat(None)))
+        .map(|(b, a)| b.into_iter().chain(a).collect())
+        .collect();
+    let candidates: Vec<Vec<(&FrameTrack, f64)>> = held
+        .iter()
+        .zip(&others)
+        .map(|((_, t), o)| {
+            std::iter::once((t, 0.0))
+                .chain(o.iter().map(|r| (r, 0.0)))
+                .collect()
+        })
+        .collect();
+    let take = least_cost_records(&candidates, before, after, per_frame);
+    for ((held, others), take) in held.iter_mut().zip(&mut others).zip(take) {
+        if take > 0 {
+            held.1 = others.swap_remove(take - 1);
         }
     }
     held
@@ -226,11 +242,7 @@ pub fn retrack_back(
 
 /// [`retrack_back`]'s choice: for each frame of a run, whether its `backward` record
 /// (where it has one) is taken over its `forward` one, so that the run costs least
-/// (a record that lost the body is taken only where the other did too):
-/// each record's [`track::record_score`] ([`LOST_COST`] for a frame lost) plus, between
-/// consecutive records (`before` the run to its first, its last to `after`), 4 px²
-/// times the square of the bands' motion ([`band_motion`]) over `per_frame`; a
-/// backward record's score is lowered by `bias`.
+/// ([`least_cost_records`], a backward record's score lowered by `bias`).
 fn least_jumping(
     forward: &[&FrameTrack],
     backward: &[Option<FrameTrack>],
@@ -239,51 +251,88 @@ fn least_jumping(
     per_frame: f64,
     bias: f64,
 ) -> Vec<bool> {
-    let n = forward.len();
-    // A lost record is no candidate where the other record of its frame found the
+    let candidates: Vec<Vec<(&FrameTrack, f64)>> = forward
+        .iter()
+        .zip(backward)
+        .map(|(f, b)| {
+            std::iter::once((*f, 0.0))
+                .chain(b.as_ref().map(|b| (b, -bias)))
+                .collect()
+        })
+        .collect();
+    least_cost_records(&candidates, before, after, per_frame)
+        .into_iter()
+        .map(|c| c == 1)
+        .collect()
+}
+
+/// For each frame of a run, which of its `candidates` (records, each with an offset
+/// to its score) the run takes so that it costs least: each record's
+/// [`track::record_score`] ([`LOST_COST`] for a frame lost) plus its offset plus,
+/// between consecutive records (`before` the run to its first, its last to `after`),
+/// 4 px² times the square of the bands' motion ([`band_motion`]) over `per_frame`. A
+/// record that lost the body is taken only where every candidate of its frame did.
+fn least_cost_records(
+    candidates: &[Vec<(&FrameTrack, f64)>],
+    before: Option<&FrameTrack>,
+    after: &FrameTrack,
+    per_frame: f64,
+) -> Vec<usize> {
+    let n = candidates.len();
+    // A lost record is no candidate where another record of its frame found the
     // body: it would pass for free between records whose bands jump.
-    let found = |r: &&FrameTrack| r.fit_rms_px.is_some();
-    let record = |k: usize, c: usize| {
-        let back = backward[k].as_ref().filter(found);
-        if c == 0 {
-            Some(forward[k]).filter(|f| found(f) || back.is_none())
-        } else {
-            back
-        }
-    };
+    let usable: Vec<Vec<bool>> = candidates
+        .iter()
+        .map(|c| {
+            let any = c.iter().any(|(r, _)| r.fit_rms_px.is_some());
+            c.iter()
+                .map(|(r, _)| r.fit_rms_px.is_some() || !any)
+                .collect()
+        })
+        .collect();
     let cost = |r: &FrameTrack| track::record_score(r).unwrap_or(LOST_COST);
     let jump = |a: &FrameTrack, b: &FrameTrack| {
         band_motion(a, b).map_or(0.0, |d| 4.0 * (d / per_frame.max(1e-12)).powi(2))
     };
-    // Least cost of the run up to frame k ending in its forward (0) or backward (1)
-    // record, and which record of frame k - 1 that came from.
-    let mut best: Vec<[(f64, usize); 2]> = Vec::with_capacity(n);
+    // Least cost of the run up to frame k ending in its candidate c, and which
+    // candidate of frame k - 1 that came from.
+    let mut best: Vec<Vec<(f64, usize)>> = Vec::with_capacity(n);
     for k in 0..n {
-        let mut here = [(f64::INFINITY, 0); 2];
-        for (c, slot) in here.iter_mut().enumerate() {
-            let Some(r) = record(k, c) else { continue };
-            let own = cost(r) - if c == 1 { bias } else { 0.0 };
-            *slot = match k.checked_sub(1) {
-                None => (own + before.map_or(0.0, |b| jump(b, r)), 0),
-                Some(j) => (0..2)
-                    .filter_map(|p| {
-                        let prev = record(j, p)?;
-                        Some((best[j][p].0 + own + jump(prev, r), p))
-                    })
-                    .min_by(|a, b| a.0.total_cmp(&b.0))
-                    .unwrap_or((f64::INFINITY, 0)),
-            };
-        }
+        let here: Vec<(f64, usize)> = candidates[k]
+            .iter()
+            .enumerate()
+            .map(|(c, &(r, offset))| {
+                if !usable[k][c] {
+                    return (f64::INFINITY, 0);
+                }
+                let own = cost(r) + offset;
+                match k.checked_sub(1) {
+                    None => (own + before.map_or(0.0, |b| jump(b, r)), 0),
+                    Some(j) => candidates[j]
+                        .iter()
+                        .enumerate()
+                        .filter(|&(p, _)| best[j][p].0.is_finite())
+                        .map(|(p, &(prev, _))| (best[j][p].0 + own + jump(prev, r), p))
+                        .min_by(|a, b| a.0.total_cmp(&b.0))
+                        .unwrap_or((f64::INFINITY, 0)),
+                }
+            })
+            .collect();
         best.push(here);
     }
-    let mut take = vec![false; n];
+    let mut take = vec![0; n];
     let Some(last) = best.last() else {
         return take;
     };
-    let end = |c: usize| record(n - 1, c).map_or(f64::INFINITY, |r| last[c].0 + jump(r, after));
-    let mut c = usize::from(end(1) < end(0));
+    let mut c = (0..last.len())
+        .filter(|&c| last[c].0.is_finite())
+        .min_by(|&a, &b| {
+            let end = |c: usize| last[c].0 + jump(candidates[n - 1][c].0, after);
+            end(a).total_cmp(&end(b))
+        })
+        .unwrap_or(0);
     for k in (0..n).rev() {
-        take[k] = c == 1;
+        take[k] = c;
         c = best[k][c].1;
     }
     take
@@ -367,6 +416,8 @@ pub fn run(
         }
     };
     let mut pending: Vec<Held> = Vec::new();
+    // The other explanation of each frame in `pending`, where its fit had one.
+    let mut alternatives: Vec<Option<FrameTrack>> = Vec::new();
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
         if calibrated.is_none() {
             calibrated = Some(setup(&frame)?);
@@ -384,6 +435,7 @@ pub fn run(
             });
         }
         let tracked = tracker.process(&frame, index, t);
+        let alternative = tracker.take_alternative();
         if let Some(held) = startup.as_mut() {
             restarts_at_first.get_or_insert(tracker.restarts);
             let bytes = frame.bgr.len();
@@ -402,12 +454,16 @@ pub fn run(
         let per_frame = PLAUSIBLE_SPEED * body_length / info.fps;
         if !pending.is_empty() && (!untrusted || pending.len() >= MAX_HELD_UNTRUSTED) {
             let run = std::mem::take(&mut pending);
-            for (earlier, track) in retrack_back(tracker, frames.last(), &tracked, per_frame, run) {
+            let alts = std::mem::take(&mut alternatives);
+            for (earlier, track) in
+                retrack_back(tracker, frames.last(), &tracked, per_frame, run, alts)
+            {
                 on_frame(&earlier, &track, info, calibration)?;
                 frames.push(track);
             }
         }
         if untrusted {
+            alternatives.push(alternative);
             pending.push((frame, tracked));
         } else {
             on_frame(&frame, &tracked, info, calibration)?;
@@ -709,6 +765,32 @@ mod tests {
             [true, false]
         );
         assert!(least_jumping(&[], &[], None, &after, 1.0, 0.0).is_empty());
+    }
+
+    #[test]
+    fn of_three_explanations_of_a_frame_the_run_takes_the_one_that_does_not_jump() {
+        let before = record(0, 0.0, Some(0.3));
+        let after = record(3, 0.3, Some(0.3));
+        // Frame 1 fitted forwards 30 units off, backwards 20 units off the other way,
+        // and by the fit its fresh start or track set aside where the body is.
+        let (f1, b1, a1) = (
+            record(1, 30.0, Some(0.4)),
+            record(1, -20.0, Some(0.4)),
+            record(1, 0.1, Some(0.9)),
+        );
+        let f2 = record(2, 0.2, Some(0.5));
+        let candidates = vec![vec![(&f1, 0.0), (&b1, 0.0), (&a1, 0.0)], vec![(&f2, 0.0)]];
+        assert_eq!(
+            least_cost_records(&candidates, Some(&before), &after, 1.0),
+            [2, 0]
+        );
+        // An offset tips a tie: two records alike but for it.
+        let (x, y) = (record(1, 0.1, Some(0.5)), record(1, 0.1, Some(0.5)));
+        let candidates = vec![vec![(&x, 0.0), (&y, -0.01)]];
+        assert_eq!(
+            least_cost_records(&candidates, Some(&before), &after, 1.0),
+            [1]
+        );
     }
 
     #[test]

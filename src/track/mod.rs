@@ -134,6 +134,10 @@ pub struct Tracker {
     /// Frames the tracker had to start over.
     pub restarts: usize,
     last_attempt: Option<u64>,
+    /// The fit of a doubtful frame that its fresh start or its track did not keep.
+    alternative: Option<(BodyFit, Vec<Option<BandObservation>>)>,
+    /// Its record ([`Tracker::take_alternative`]).
+    alternative_record: Option<FrameTrack>,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -362,6 +366,8 @@ impl Tracker {
             focal_px,
             band_area_m2,
             restarts: 0,
+            alternative: None,
+            alternative_record: None,
             last_attempt: None,
         })
     }
@@ -844,6 +850,8 @@ impl Tracker {
     /// Tracks one frame.
     pub fn process(&mut self, frame: &Frame, index: u64, time_s: f64) -> FrameTrack {
         let n = self.model.band_s.len();
+        self.alternative = None;
+        self.alternative_record = None;
         let mut lost = FrameTrack {
             frame: index,
             time_s,
@@ -902,8 +910,10 @@ impl Tracker {
                 (Some(a), Some(b)) => {
                     if score(&b) < score(&a) - margin {
                         self.restarts += 1;
+                        self.alternative = Some(a);
                         Some(b)
                     } else {
+                        self.alternative = Some(b);
                         Some(a)
                     }
                 }
@@ -937,6 +947,10 @@ impl Tracker {
             .map(|&u| u <= MAX_BRIDGE_FRAMES)
             .collect();
         let track = self.frame_track(frame, &fit, &observed, &fitted_px, &kept, index, time_s);
+        self.alternative_record = self.alternative.take().map(|(f, o)| {
+            let px = self.predicted_bands(&f.state);
+            self.frame_track(frame, &f, &o, &px, &kept, index, time_s)
+        });
         // Predict the next frame: the fitted band positions moved as much as last time.
         self.predicted = (0..n)
             .map(|i| {
@@ -1133,6 +1147,12 @@ impl Tracker {
             earlier.frame,
             earlier.time_s,
         ))
+    }
+
+    /// The record of the last frame processed by the fit its fresh start or its
+    /// track did not keep (a doubtful frame's other explanation), if any.
+    pub fn take_alternative(&mut self) -> Option<FrameTrack> {
+        self.alternative_record.take()
     }
 
     /// The body fitted to the last frame processed (`None` while lost).
@@ -1404,6 +1424,8 @@ mod tests {
             unseen: vec![0; n],
             focal_px,
             restarts: 0,
+            alternative: None,
+            alternative_record: None,
             last_attempt: None,
         }
     }
