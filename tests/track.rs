@@ -244,7 +244,7 @@ fn height_uncertainty_covers_the_truth() -> TestResult {
 }
 
 /// A frame whose track was lost is fitted again from the next frame's state
-/// (`Tracker::revisit`, what the main job does for every doubtful frame): on the
+/// (`Tracker::revisit`, what the main job does for a lone frame not fitted well): on the
 /// helical-rolling sample, the first frame recovered that way puts every band within
 /// 1 cm (the sample's unit) of its true floor position, and a record that is already
 /// better than the new fit is left alone.
