@@ -112,7 +112,7 @@ pub type Held = (Frame, FrameTrack);
 /// The start-up look-back: the clip's first frames, `held`, tracked again backwards
 /// from the body of the last of them, the `tracker`'s now (a copy of the tracker
 /// going back in time, fresh starts and all); the frames then take their forward or
-/// backward records as [`least_jumping`] picks them, a backward record's score
+/// backward records as [`least_cost_records`] picks them, a backward record's score
 /// lowered by [`track::LOOK_BACK_MARGIN`] (of two explanations as good, the one
 /// continuous with the audited frame). The first frame's
 /// fresh start has no history to go by and can land in the wrong one of two shapes
@@ -122,33 +122,60 @@ pub type Held = (Frame, FrameTrack);
 /// over after the first frame (without that, the last frame's body is the first
 /// one's, followed).
 pub fn look_back(tracker: &Tracker, mut held: Vec<Held>, per_frame: f64) -> Vec<Held> {
-    let Some(anchor) = tracker.state().filter(|_| held.len() > 1) else {
+    let Some(n) = held.len().checked_sub(1).filter(|&n| n > 0) else {
         return held;
     };
-    let n = held.len() - 1;
+    let Some(backward) = backwards(tracker, &held[..n]) else {
+        return held;
+    };
+    let (run, last) = held.split_at_mut(n);
+    let others = backward
+        .into_iter()
+        .map(|b| vec![(b, -track::LOOK_BACK_MARGIN)])
+        .collect();
+    take_least_cost(run, others, None, &last[0].1, per_frame);
+    held
+}
+
+/// The records of `held` tracked again backwards, from the body the `tracker` has
+/// now, by a copy of it going back in time (fresh starts and all); `None` while the
+/// tracker has no body.
+fn backwards(tracker: &Tracker, held: &[Held]) -> Option<Vec<FrameTrack>> {
     let mut back = tracker.clone();
-    back.resume_from(anchor.clone());
-    let mut backward: Vec<Option<FrameTrack>> = vec![None; n];
-    for k in (0..n).rev() {
-        let (frame, track) = &held[k];
-        backward[k] = Some(back.process(frame, track.frame, track.time_s));
-    }
-    let forward: Vec<&FrameTrack> = held[..n].iter().map(|(_, t)| t).collect();
-    let after = &held[n].1;
-    let take = least_jumping(
-        &forward,
-        &backward,
-        None,
-        after,
-        per_frame,
-        track::LOOK_BACK_MARGIN,
-    );
-    for ((held, back), take) in held.iter_mut().zip(backward).zip(take) {
-        if let (true, Some(record)) = (take, back) {
-            held.1 = record;
+    back.resume_from(tracker.state()?.clone());
+    let mut records: Vec<FrameTrack> = held
+        .iter()
+        .rev()
+        .map(|(frame, track)| back.process(frame, track.frame, track.time_s))
+        .collect();
+    records.reverse();
+    Some(records)
+}
+
+/// Gives each frame of `run` the record, of its own and its `others` (each with an
+/// offset to its score), that [`least_cost_records`] picks.
+fn take_least_cost(
+    run: &mut [Held],
+    mut others: Vec<Vec<(FrameTrack, f64)>>,
+    before: Option<&FrameTrack>,
+    after: &FrameTrack,
+    per_frame: f64,
+) {
+    let candidates: Vec<Vec<(&FrameTrack, f64)>> = run
+        .iter()
+        .zip(&others)
+        .map(|((_, t), o)| {
+            std::iter::once((t, 0.0))
+                .chain(o.iter().map(|(r, offset)| (r, *offset)))
+                .collect()
+        })
+        .collect();
+    let take = least_cost_records(&candidates, before, after, per_frame);
+    for ((held, others), take) in run.iter_mut().zip(&mut others).zip(take) {
+        if take > 0 {
+            held.1 = others.swap_remove(take - 1).0;
         }
     }
-    held
 }
 
 /// Most frames not fitted well ([`Tracker::trusted`]) in a row held back for
@@ -206,64 +233,23 @@ pub fn retrack_back(
     mut held: Vec<Held>,
     alternatives: Vec<Option<FrameTrack>>,
 ) -> Vec<Held> {
-    let n = held.len();
-    let mut backward: Vec<Option<FrameTrack>> = vec![None; n];
-    if let [(frame, track)] = held.as_slice() {
-        backward[0] = tracker.revisit(frame, track);
-    } else if let Some(anchor) = tracker.state() {
-        let mut back = tracker.clone();
-        back.resume_from(anchor.clone());
-        for (k, (frame, track)) in held.iter().enumerate().rev() {
-            backward[k] = Some(back.process(frame, track.frame, track.time_s));
-        }
-    }
-    let mut others: Vec<Vec<FrameTrack>> = backward
-        .into_iter()
-        .zip(alternatives.into_iter().chain(std::iter::repeat(None)))
-        .map(|(b, a)| b.into_iter().chain(a).collect())
-        .collect();
-    let candidates: Vec<Vec<(&FrameTrack, f64)>> = held
-        .iter()
-        .zip(&others)
-        .map(|((_, t), o)| {
-            std::iter::once((t, 0.0))
-                .chain(o.iter().map(|r| (r, 0.0)))
+    let backward: Vec<Option<FrameTrack>> = match held.as_slice() {
+        [(frame, track)] => vec![tracker.revisit(frame, track)],
+        _ => backwards(tracker, &held)
+            .map(|b| b.into_iter().map(Some).collect())
+            .unwrap_or_default(),
+    };
+    let others = (0..held.len())
+        .map(|k| {
+            let of = |r: &Option<FrameTrack>| r.clone().map(|r| (r, 0.0));
+            of(backward.get(k).unwrap_or(&None))
+                .into_iter()
+                .chain(of(alternatives.get(k).unwrap_or(&None)))
                 .collect()
         })
         .collect();
-    let take = least_cost_records(&candidates, before, after, per_frame);
-    for ((held, others), take) in held.iter_mut().zip(&mut others).zip(take) {
-        if take > 0 {
-            held.1 = others.swap_remove(take - 1);
-        }
-    }
+    take_least_cost(&mut held, others, before, after, per_frame);
     held
-}
-
-/// [`retrack_back`]'s choice: for each frame of a run, whether its `backward` record
-/// (where it has one) is taken over its `forward` one, so that the run costs least
-/// ([`least_cost_records`], a backward record's score lowered by `bias`).
-fn least_jumping(
-    forward: &[&FrameTrack],
-    backward: &[Option<FrameTrack>],
-    before: Option<&FrameTrack>,
-    after: &FrameTrack,
-    per_frame: f64,
-    bias: f64,
-) -> Vec<bool> {
-    let candidates: Vec<Vec<(&FrameTrack, f64)>> = forward
-        .iter()
-        .zip(backward)
-        .map(|(f, b)| {
-            std::iter::once((*f, 0.0))
-                .chain(b.as_ref().map(|b| (b, -bias)))
-                .collect()
-        })
-        .collect();
-    least_cost_records(&candidates, before, after, per_frame)
-        .into_iter()
-        .map(|c| c == 1)
-        .collect()
 }
 
 /// For each frame of a run, which of its `candidates` (records, each with an offset
@@ -398,9 +384,9 @@ pub fn run(
     }
     let mut frames = Vec::new();
     // The clip's first frames wait for the start-up look-back (up to the first audit,
-    // or STARTUP_BYTES of pictures); after them, a run of frames not fitted well waits (its
-    // pictures kept) to be fitted again backwards from the frame after it
-    // ([`retrack_back`]) before it is reported.
+    // or STARTUP_BYTES of pictures); after them, a run of frames not fitted well
+    // waits (its pictures kept) to be fitted again backwards from the frame after
+    // it ([`retrack_back`]) before it is reported.
     let mut startup: Option<Vec<Held>> = Some(Vec::new());
     // The tracker's restarts after the first frame: without one in the start-up
     // frames, the last of them follows the first one's shape, and fitting them again
@@ -435,7 +421,6 @@ pub fn run(
             });
         }
         let tracked = tracker.process(&frame, index, t);
-        let alternative = tracker.take_alternative();
         if let Some(held) = startup.as_mut() {
             restarts_at_first.get_or_insert(tracker.restarts);
             let bytes = frame.bgr.len();
@@ -463,7 +448,7 @@ pub fn run(
             }
         }
         if untrusted {
-            alternatives.push(alternative);
+            alternatives.push(tracker.take_alternative(&frame));
             pending.push((frame, tracked));
         } else {
             on_frame(&frame, &tracked, info, calibration)?;
@@ -675,6 +660,32 @@ fn band_gaps(frames: &[FrameTrack]) -> usize {
 mod tests {
     use super::*;
     use nalgebra::Point3;
+
+    /// For each frame of a run, whether its `backward` record (where it has one) is
+    /// taken over its `forward` one by [`least_cost_records`], a backward record's
+    /// score lowered by `bias`: the choice [`look_back`] and [`retrack_back`] make.
+    fn least_jumping(
+        forward: &[&FrameTrack],
+        backward: &[Option<FrameTrack>],
+        before: Option<&FrameTrack>,
+        after: &FrameTrack,
+        per_frame: f64,
+        bias: f64,
+    ) -> Vec<bool> {
+        let candidates: Vec<Vec<(&FrameTrack, f64)>> = forward
+            .iter()
+            .zip(backward)
+            .map(|(f, b)| {
+                std::iter::once((*f, 0.0))
+                    .chain(b.as_ref().map(|b| (b, -bias)))
+                    .collect()
+            })
+            .collect();
+        least_cost_records(&candidates, before, after, per_frame)
+            .into_iter()
+            .map(|c| c == 1)
+            .collect()
+    }
 
     /// A record of frame `frame`: three bands along x from `x` (floor units), fitted
     /// to `rms` px with every band detected (`None`: the body not found).

@@ -134,10 +134,19 @@ pub struct Tracker {
     /// Frames the tracker had to start over.
     pub restarts: usize,
     last_attempt: Option<u64>,
-    /// The fit of a doubtful frame that its fresh start or its track did not keep.
-    alternative: Option<(BodyFit, Vec<Option<BandObservation>>)>,
-    /// Its record ([`Tracker::take_alternative`]).
-    alternative_record: Option<FrameTrack>,
+    /// The last frame's other explanation ([`Tracker::take_alternative`]).
+    alternative: Option<Alternative>,
+}
+
+/// The fit of a doubtful frame that its fresh start or its track did not keep, with
+/// what its record needs: the bands bridged, the frame's index and time.
+#[derive(Clone)]
+struct Alternative {
+    fit: BodyFit,
+    observed: Vec<Option<BandObservation>>,
+    kept: Vec<bool>,
+    index: u64,
+    time_s: f64,
 }
 
 impl std::fmt::Debug for Tracker {
@@ -367,7 +376,6 @@ impl Tracker {
             band_area_m2,
             restarts: 0,
             alternative: None,
-            alternative_record: None,
             last_attempt: None,
         })
     }
@@ -851,7 +859,6 @@ impl Tracker {
     pub fn process(&mut self, frame: &Frame, index: u64, time_s: f64) -> FrameTrack {
         let n = self.model.band_s.len();
         self.alternative = None;
-        self.alternative_record = None;
         let mut lost = FrameTrack {
             frame: index,
             time_s,
@@ -878,6 +885,7 @@ impl Tracker {
             || self
                 .last_attempt
                 .is_none_or(|last| index >= last + RESTART_INTERVAL);
+        let mut set_aside = None;
         let tracked = if doubtful {
             // Lost, never found, or in doubt: start over on this frame too, and keep
             // whichever explains more bands better.
@@ -908,14 +916,14 @@ impl Tracker {
             let margin = if bad { 0.0 } else { AUDIT_MARGIN };
             match (tracked, fresh) {
                 (Some(a), Some(b)) => {
-                    if score(&b) < score(&a) - margin {
+                    let (kept, other) = if score(&b) < score(&a) - margin {
                         self.restarts += 1;
-                        self.alternative = Some(a);
-                        Some(b)
+                        (b, a)
                     } else {
-                        self.alternative = Some(b);
-                        Some(a)
-                    }
+                        (a, b)
+                    };
+                    set_aside = Some(other);
+                    Some(kept)
                 }
                 (None, Some(b)) => {
                     self.restarts += 1;
@@ -947,9 +955,12 @@ impl Tracker {
             .map(|&u| u <= MAX_BRIDGE_FRAMES)
             .collect();
         let track = self.frame_track(frame, &fit, &observed, &fitted_px, &kept, index, time_s);
-        self.alternative_record = self.alternative.take().map(|(f, o)| {
-            let px = self.predicted_bands(&f.state);
-            self.frame_track(frame, &f, &o, &px, &kept, index, time_s)
+        self.alternative = set_aside.map(|(fit, observed)| Alternative {
+            fit,
+            observed,
+            kept,
+            index,
+            time_s,
         });
         // Predict the next frame: the fitted band positions moved as much as last time.
         self.predicted = (0..n)
@@ -1149,10 +1160,13 @@ impl Tracker {
         ))
     }
 
-    /// The record of the last frame processed by the fit its fresh start or its
-    /// track did not keep (a doubtful frame's other explanation), if any.
-    pub fn take_alternative(&mut self) -> Option<FrameTrack> {
-        self.alternative_record.take()
+    /// The record of the last frame processed, `frame`, by the fit its fresh start
+    /// or its track did not keep (a doubtful frame's other explanation), if any;
+    /// made only when asked for.
+    pub fn take_alternative(&mut self, frame: &Frame) -> Option<FrameTrack> {
+        let a = self.alternative.take()?;
+        let px = self.predicted_bands(&a.fit.state);
+        Some(self.frame_track(frame, &a.fit, &a.observed, &px, &a.kept, a.index, a.time_s))
     }
 
     /// The body fitted to the last frame processed (`None` while lost).
@@ -1425,7 +1439,6 @@ mod tests {
             focal_px,
             restarts: 0,
             alternative: None,
-            alternative_record: None,
             last_attempt: None,
         }
     }
