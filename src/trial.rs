@@ -77,8 +77,8 @@ pub struct Trial {
     /// Centroid displacement from the first to the last tracked frame (floor units).
     pub displacement: Option<[f64; 2]>,
     /// Per frame, whether its fitted centroid lies off the path of the frames fitted
-    /// well around it by more than [`MISFIT_SHARE`] of the body's length, so that the
-    /// velocities took the path's instead (a doubtful frame fitted wrong).
+    /// well around it by more than [`MISFIT_SHARE`] of the body's length (a doubtful
+    /// frame fitted wrong; the velocities take the path's at every doubtful frame).
     pub off_path: Vec<bool>,
     /// Times the tracker started over from nothing.
     pub restarts: usize,
@@ -93,10 +93,18 @@ pub const VELOCITY_WINDOW_S: f64 = 0.5;
 
 /// How far (as a share of the body's length) a doubtful frame's centroid (or a lost
 /// frame's, bridged) may lie off the path of the frames fitted well around it before
-/// the velocities (over cycles, and smoothed) take the path's instead
-/// ([`motion::trusted_path`]): 2 %, 2.2 cm on the paper's robot. On the
-/// sidewinding sample, doubtful frames fitted right lie up to about 1 cm off it, and
-/// frames fitted wrong 3 to 17 cm.
+/// the smoothed velocity takes the path's instead ([`motion::trusted_path`]; the
+/// frame is then marked as set aside: `Trial::off_path`, the trajectory chart, a
+/// warning): 2 %, 2.2 cm on the paper's robot. On the sidewinding sample, doubtful
+/// frames fitted right lie up to about 1 cm off it, and frames fitted wrong 3 to 17
+/// cm. The cycle velocity takes the path's centroid at every doubtful frame, near or
+/// far: it hangs on the two frames at the cycles' ends, where a frame fitted right
+/// but a centimetre off moves it by 0.1 cm/s over 5 cycles; on the 15 sidewinding
+/// clips of the study set, each taken from every frame of its first cycle on, the
+/// path's centroid was nearer the truth than a doubtful frame's own on average
+/// (1.52 against 1.57 cm). The smoothed velocity keeps a doubtful frame's own where
+/// it is near: taken from the path at every one, the sidewinding sample's was 1.05
+/// cm/s RMS off the truth's against 0.90.
 pub const MISFIT_SHARE: f64 = 0.02;
 
 /// The fewest frames the main job analyses: the smoothed velocity needs three.
@@ -568,17 +576,18 @@ pub fn run(
     let trusted: Vec<bool> = frames.iter().map(Tracker::trusted).collect();
     // The velocities from the centroid's path with a doubtful frame's centroid far
     // off the path the frames fitted well around it trace taken from them
-    // ([`motion::trusted_path`]): the cycle velocity hangs on the centroid at the
-    // cycles' ends alone.
+    // ([`motion::trusted_path`]); the cycle velocity, which hangs on the centroid at
+    // the cycles' ends alone, takes it at every doubtful frame (see MISFIT_SHARE).
     let period = frequency.map(|(f, _)| (fps / f).round() as usize);
     let path = motion::trusted_path(&filled, &trusted, period, MISFIT_SHARE * body_length);
+    let cycle_path = motion::trusted_path(&filled, &trusted, period, 0.0);
     let off_path: Vec<bool> = (0..frames.len())
         .map(|i| centroids[i].is_some() && path[i] != filled[i])
         .collect();
     let repaired = off_path.iter().filter(|&&off| off).count();
     if repaired > 0 {
         warnings.push(format!(
-            "{repaired} frames fitted doubtfully have their centroid more than {:.0} % of the body's length off the path of the frames fitted well around them: the velocities take the path's there (body.csv's x, y and tracks.csv keep the fitted body)",
+            "{repaired} frames fitted doubtfully have their centroid more than {:.0} % of the body's length off the path of the frames fitted well around them: the velocities take the path's there, and the cycle velocity at every frame fitted doubtfully (body.csv's x, y and tracks.csv keep the fitted body)",
             100.0 * MISFIT_SHARE
         ));
     }
@@ -596,7 +605,8 @@ pub fn run(
         .collect();
     let mut whole_cycles = 0;
     let velocity = frequency.and_then(|(f, _)| {
-        let (v, std, cycles, whole) = motion::cycle_velocity_covered(&path, &covered, fps, f)?;
+        let (v, std, cycles, whole) =
+            motion::cycle_velocity_covered(&cycle_path, &covered, fps, f)?;
         whole_cycles = whole;
         Some(CycleVelocity {
             vx: v.x,

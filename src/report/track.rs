@@ -352,7 +352,7 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
             vy_std: v.vy_std,
             cycles: v.cycles,
             filter: format!(
-                "Savitzky-Golay, order 2, {VELOCITY_WINDOW_S} s window, on the centroid's path (body.csv's x, y, but for doubtful frames more than {:.0} % of the body's length off the path of the frames fitted well around them, taken from those); vx, vy here are that path's displacements over whole cycles divided by the period",
+                "Savitzky-Golay, order 2, {VELOCITY_WINDOW_S} s window, on the centroid's path (body.csv's x, y, but for doubtful frames more than {:.0} % of the body's length off the path of the frames fitted well around them, taken from those); vx, vy here are the displacements over whole cycles, divided by the period, of the same path with every doubtful frame's centroid taken from the frames fitted well around it",
                 100.0 * crate::trial::MISFIT_SHARE
             ),
         }),
