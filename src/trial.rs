@@ -260,6 +260,105 @@ pub fn retrack_back(
     held
 }
 
+/// Most bytes of pictures that the frames reported after a look-back may hold while
+/// they wait behind it ([`Outbox`]) before the tracker's thread waits for it: 36
+/// frames of 1280 × 720.
+pub const WAITING_BYTES: usize = 96 << 20;
+
+/// A look-back ([`look_back`], [`retrack_back`]) to run beside the tracker.
+type Work = Box<dyn FnOnce() -> Vec<Held> + Send>;
+
+/// Records on their way to be reported, in the clip's order. A look-back (the
+/// start-up one, or that of a run of two or more frames not fitted well) runs on a
+/// second thread, from a copy of the tracker, while the tracker goes on forwards:
+/// the forward track never depends on which records a look-back takes. The frames
+/// after it wait behind it, up to [`WAITING_BYTES`] of pictures. The thread starts
+/// from the tracker's thread's warm start ([`track::body::WarmStart`]), so the
+/// look-back finds the records the tracker's thread would have.
+#[derive(Default)]
+struct Outbox {
+    job: Option<std::thread::JoinHandle<Vec<Held>>>,
+    waiting: Vec<Held>,
+}
+
+impl Outbox {
+    /// Starts `work` on a second thread (here, where no thread can be started), and
+    /// returns what was queued before it, to be reported now (the look-back in
+    /// flight, if any, waited for first).
+    #[must_use = "the frames queued before the work are to be reported"]
+    fn spawn(&mut self, work: impl FnOnce() -> Vec<Held> + Send + 'static) -> Vec<Held> {
+        let done = self.finish();
+        let warm = track::body::WarmStart::here();
+        let work: Work = Box::new(move || {
+            warm.install();
+            work()
+        });
+        // The work goes to the thread once it runs: a thread that cannot be started
+        // hands it back to be done here.
+        let (give, take) = std::sync::mpsc::channel::<Work>();
+        let spawned = std::thread::Builder::new()
+            .name("look-back".into())
+            .spawn(move || take.recv().map(|work| work()).unwrap_or_default());
+        let work = match spawned {
+            Ok(job) => match give.send(work) {
+                Ok(()) => {
+                    self.job = Some(job);
+                    None
+                }
+                Err(std::sync::mpsc::SendError(work)) => Some(work),
+            },
+            Err(_) => Some(work),
+        };
+        if let Some(work) = work {
+            let warm = track::body::WarmStart::here();
+            self.waiting = work();
+            warm.install();
+        }
+        done
+    }
+
+    /// Queues `held` to be reported after everything before it.
+    fn push(&mut self, held: Held) {
+        self.waiting.push(held);
+    }
+
+    /// What can be reported now, in order: everything queued, unless a look-back is
+    /// in flight that has not finished and the frames behind it hold less than
+    /// [`WAITING_BYTES`].
+    fn ready(&mut self) -> Vec<Held> {
+        let bytes: usize = self.waiting.iter().map(|(f, _)| f.bgr.len()).sum();
+        match &self.job {
+            Some(job) if bytes < WAITING_BYTES && !job.is_finished() => Vec::new(),
+            _ => self.finish(),
+        }
+    }
+
+    /// Everything queued, in order, the look-back in flight waited for.
+    fn finish(&mut self) -> Vec<Held> {
+        let mut out = match self.job.take() {
+            Some(job) => job
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+            None => Vec::new(),
+        };
+        out.append(&mut self.waiting);
+        out
+    }
+}
+
+/// Reports each of `held`, in order, by `on_frame`, and adds its record to `frames`.
+fn report(
+    held: Vec<Held>,
+    frames: &mut Vec<FrameTrack>,
+    mut on_frame: impl FnMut(&Frame, &FrameTrack) -> Result<()>,
+) -> Result<()> {
+    for (frame, track) in held {
+        on_frame(&frame, &track)?;
+        frames.push(track);
+    }
+    Ok(())
+}
+
 /// For each frame of a run, which of its `candidates` (records, each with an offset
 /// to its score) the run takes so that it costs least: each record's
 /// [`track::record_score`] ([`LOST_COST`] for a frame lost) plus its offset plus,
@@ -410,6 +509,7 @@ pub fn run(
         }
     };
     let mut pending: Vec<Held> = Vec::new();
+    let mut outbox = Outbox::default();
     // The other explanation of each frame in `pending`, where its fit had one.
     let mut alternatives: Vec<Option<FrameTrack>> = Vec::new();
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
@@ -436,34 +536,57 @@ pub fn run(
             let audited = held.len() > 1 && index % track::AUDIT_INTERVAL == 0;
             if audited || (held.len() + 1) * bytes > STARTUP_BYTES {
                 let held = startup.take().unwrap_or_default();
-                for (earlier, track) in release(tracker, held, restarts_at_first, info.fps) {
-                    on_frame(&earlier, &track, info, calibration)?;
-                    frames.push(track);
+                if restarts_at_first.is_some_and(|first| tracker.restarts > first) {
+                    let (copy, per_frame) =
+                        (tracker.clone(), PLAUSIBLE_SPEED * body_length / info.fps);
+                    let ready = outbox.spawn(move || look_back(&copy, held, per_frame));
+                    report(ready, &mut frames, |f, t| on_frame(f, t, info, calibration))?;
+                } else {
+                    held.into_iter().for_each(|h| outbox.push(h));
                 }
+                let ready = outbox.ready();
+                report(ready, &mut frames, |f, t| on_frame(f, t, info, calibration))?;
             }
             return Ok(());
         }
         let untrusted = !Tracker::trusted(&tracked);
         let per_frame = PLAUSIBLE_SPEED * body_length / info.fps;
         if !pending.is_empty() && (!untrusted || pending.len() >= MAX_HELD_UNTRUSTED) {
+            // One look-back at a time, each measured against the record reported just
+            // before its run.
+            let ready = outbox.finish();
+            report(ready, &mut frames, |f, t| on_frame(f, t, info, calibration))?;
             let run = std::mem::take(&mut pending);
             let alts = std::mem::take(&mut alternatives);
-            for (earlier, track) in
-                retrack_back(tracker, frames.last(), &tracked, per_frame, run, alts)
-            {
-                on_frame(&earlier, &track, info, calibration)?;
-                frames.push(track);
+            let before = frames.last();
+            if run.len() == 1 {
+                let records = retrack_back(tracker, before, &tracked, per_frame, run, alts);
+                report(records, &mut frames, |f, t| {
+                    on_frame(f, t, info, calibration)
+                })?;
+            } else {
+                let (copy, before, after) = (tracker.clone(), before.cloned(), tracked.clone());
+                let none = outbox.spawn(move || {
+                    retrack_back(&copy, before.as_ref(), &after, per_frame, run, alts)
+                });
+                debug_assert!(none.is_empty(), "the outbox was emptied just before");
             }
         }
         if untrusted {
             alternatives.push(tracker.take_alternative(&frame));
             pending.push((frame, tracked));
         } else {
-            on_frame(&frame, &tracked, info, calibration)?;
-            frames.push(tracked);
+            outbox.push((frame, tracked));
         }
-        Ok(())
+        let ready = outbox.ready();
+        report(ready, &mut frames, |f, t| on_frame(f, t, info, calibration))
     })?;
+    for (earlier, track) in outbox.finish() {
+        if let Some((calibration, _)) = calibrated.as_ref() {
+            on_frame(&earlier, &track, &info, calibration)?;
+        }
+        frames.push(track);
+    }
     if let (Some(held), Some((calibration, tracker))) = (startup, calibrated.as_ref()) {
         for (earlier, track) in release(tracker, held, restarts_at_first, info.fps) {
             on_frame(&earlier, &track, &info, calibration)?;
@@ -824,5 +947,102 @@ mod tests {
         b.bands[2].as_mut().unwrap().floor.y = 4.0;
         assert!((band_motion(&a, &b).unwrap() - 5.0).abs() < 1e-12);
         assert_eq!(band_motion(&a, &record(1, 0.0, None)), None);
+    }
+
+    fn held(frame: u64, bytes: usize) -> Held {
+        let picture = Frame {
+            width: 1,
+            height: 1,
+            bgr: vec![0; bytes],
+        };
+        (picture, record(frame, frame as f64, Some(0.3)))
+    }
+
+    fn order(held: &[Held]) -> Vec<u64> {
+        held.iter().map(|(_, t)| t.frame).collect()
+    }
+
+    #[test]
+    fn frames_after_a_look_back_in_flight_wait_behind_it_in_the_clips_order() {
+        let mut outbox = Outbox::default();
+        outbox.push(held(0, 3));
+        let (go, wait) = std::sync::mpsc::channel::<()>();
+        let before = outbox.spawn(move || {
+            // Not done until the test lets it go.
+            let _ = wait.recv();
+            vec![held(1, 3), held(2, 3)]
+        });
+        // What was queued before the look-back is handed back to be reported now.
+        assert_eq!(order(&before), [0]);
+        outbox.push(held(3, 3));
+        outbox.push(held(4, 3));
+        assert!(outbox.ready().is_empty(), "frames 3-4 wait behind 1-2");
+        go.send(()).expect("the look-back waits for it");
+        assert_eq!(order(&outbox.finish()), [1, 2, 3, 4]);
+        assert!(outbox.finish().is_empty());
+        // Without one in flight, a frame is ready at once.
+        outbox.push(held(5, 3));
+        assert_eq!(order(&outbox.ready()), [5]);
+    }
+
+    #[test]
+    fn a_look_back_in_flight_is_waited_for_once_the_frames_behind_it_fill_their_bytes() {
+        let mut outbox = Outbox::default();
+        let (go, wait) = std::sync::mpsc::channel::<()>();
+        let none = outbox.spawn(move || {
+            let _ = wait.recv();
+            vec![held(0, 3)]
+        });
+        assert!(none.is_empty());
+        outbox.push(held(1, WAITING_BYTES / 2));
+        assert!(outbox.ready().is_empty());
+        outbox.push(held(2, WAITING_BYTES / 2));
+        // Full: the tracker's thread waits for the look-back.
+        let waiter = std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            go.send(())
+        });
+        assert_eq!(order(&outbox.ready()), [0, 1, 2]);
+        assert!(waiter.join().is_ok());
+        // A second look-back waits for the first: one at a time, in order.
+        assert!(outbox.spawn(|| vec![held(3, 3)]).is_empty());
+        outbox.push(held(4, 3));
+        assert_eq!(order(&outbox.spawn(|| vec![held(5, 3)])), [3, 4]);
+        assert_eq!(order(&outbox.finish()), [5]);
+    }
+
+    #[test]
+    fn a_look_back_starts_from_the_tracker_threads_warm_start() {
+        // What the second thread computes depends on the hull's warm start in its last
+        // bits; it is the tracker's thread's, not a fresh thread's.
+        use crate::track::body;
+        let points: Vec<Point3<f64>> = [
+            (0.0, 0.0, 1.0),
+            (1.0, 0.0, 2.0),
+            (0.0, 1.0, 3.0),
+            (1.0, 1.0, 1.5),
+        ]
+        .iter()
+        .map(|&(x, y, z)| Point3::new(x, y, z))
+        .collect();
+        body::reset_warm_start();
+        let at = Point2::new(0.6, 0.3);
+        body::lower_hull_height(&points, &at);
+        let here = format!("{:?}", body::WarmStart::here());
+        let mut outbox = Outbox::default();
+        let (tell, heard) = std::sync::mpsc::channel();
+        let none = outbox.spawn(move || {
+            let _ = tell.send(format!("{:?}", body::WarmStart::here()));
+            Vec::new()
+        });
+        assert!(none.is_empty() && outbox.finish().is_empty());
+        assert_eq!(heard.recv().ok(), Some(here.clone()));
+        assert_ne!(
+            here,
+            format!("{:?}", {
+                body::reset_warm_start();
+                body::WarmStart::here()
+            })
+        );
     }
 }

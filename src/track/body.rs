@@ -325,6 +325,24 @@ pub fn reset_warm_start() {
     LAST_BASIS.with(|last| last.set(None));
 }
 
+/// [`lower_hull_height`]'s warm start as it stands on this thread, to be carried to
+/// another ([`WarmStart::install`]): work moved there then computes what it would
+/// have here.
+#[derive(Debug, Clone, Copy)]
+pub struct WarmStart(Option<[usize; 3]>);
+
+impl WarmStart {
+    /// This thread's warm start now.
+    pub fn here() -> WarmStart {
+        WarmStart(LAST_BASIS.with(|last| last.get()))
+    }
+
+    /// Makes this the warm start of the thread it runs on.
+    pub fn install(self) {
+        LAST_BASIS.with(|last| last.set(self.0));
+    }
+}
+
 /// The height at `at` of the lower convex hull of `points` (over the plane z = 0):
 /// the lowest `Σ λᵢ zᵢ` over convex weights `λ` with `Σ λᵢ (xᵢ, yᵢ) = at`, by a
 /// small simplex method (Bland's rule; from the last call's triangle where it still
