@@ -327,8 +327,10 @@ impl Outbox {
     /// [`WAITING_BYTES`].
     fn ready(&mut self) -> Vec<Held> {
         let bytes: usize = self.waiting.iter().map(|(f, _)| f.bgr.len()).sum();
+        // Room for one more frame like the last?
+        let next = self.waiting.last().map_or(0, |(f, _)| f.bgr.len());
         match &self.job {
-            Some(job) if bytes < WAITING_BYTES && !job.is_finished() => Vec::new(),
+            Some(job) if bytes + next <= WAITING_BYTES && !job.is_finished() => Vec::new(),
             _ => self.finish(),
         }
     }
@@ -343,6 +345,16 @@ impl Outbox {
         };
         out.append(&mut self.waiting);
         out
+    }
+}
+
+impl Drop for Outbox {
+    /// A look-back still in flight when the job stops early (an error, Ctrl-C) is
+    /// waited for, so that no thread outlives the job; what it found is dropped.
+    fn drop(&mut self) {
+        if let Some(job) = self.job.take() {
+            let _ = job.join();
+        }
     }
 }
 
@@ -566,10 +578,13 @@ pub fn run(
                 })?;
             } else {
                 let (copy, before, after) = (tracker.clone(), before.cloned(), tracked.clone());
-                let none = outbox.spawn(move || {
+                // Empty: the outbox was emptied just before.
+                let earlier = outbox.spawn(move || {
                     retrack_back(&copy, before.as_ref(), &after, per_frame, run, alts)
                 });
-                debug_assert!(none.is_empty(), "the outbox was emptied just before");
+                report(earlier, &mut frames, |f, t| {
+                    on_frame(f, t, info, calibration)
+                })?;
             }
         }
         if untrusted {
@@ -968,8 +983,9 @@ mod tests {
         outbox.push(held(0, 3));
         let (go, wait) = std::sync::mpsc::channel::<()>();
         let before = outbox.spawn(move || {
-            // Not done until the test lets it go.
-            let _ = wait.recv();
+            // Not done until the test lets it go (or, should the outbox wait for it
+            // wrongly, a while later: the test then fails instead of hanging).
+            let _ = wait.recv_timeout(std::time::Duration::from_secs(10));
             vec![held(1, 3), held(2, 3)]
         });
         // What was queued before the look-back is handed back to be reported now.
@@ -990,7 +1006,7 @@ mod tests {
         let mut outbox = Outbox::default();
         let (go, wait) = std::sync::mpsc::channel::<()>();
         let none = outbox.spawn(move || {
-            let _ = wait.recv();
+            let _ = wait.recv_timeout(std::time::Duration::from_secs(10));
             vec![held(0, 3)]
         });
         assert!(none.is_empty());

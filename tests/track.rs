@@ -554,3 +554,55 @@ fn the_centroids_set_aside_are_frames_fitted_wrong_and_are_marked() -> TestResul
     assert!(svg.contains("off the path"), "the chart does not mark them");
     Ok(())
 }
+
+/// Every frame is reported once, in the clip's order, with the record the trial
+/// keeps, while the look-backs run on a second thread and the frames after them wait
+/// (the sidewinding sample has runs of frames not fitted well in every gait cycle;
+/// started at 0.5 s, its first frames are such a run too).
+#[test]
+fn every_frame_is_reported_once_in_order_with_the_record_kept() -> TestResult {
+    let dir = repo_path("samples/sidewinding");
+    let layout = FloorLayout::load(&dir.join("floor.toml"))?;
+    let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+    for start_s in [None, Some(0.5)] {
+        let mut options = TrialOptions {
+            freq_hz: Some(1.0),
+            ..Default::default()
+        };
+        options.track.start_s = start_s;
+        let mut seen: Vec<(u64, Option<f64>)> = Vec::new();
+        let trial = trial::run(
+            &dir.join("video.mp4"),
+            &layout,
+            &robot,
+            &options,
+            |frame, track, _, _| {
+                assert_eq!(
+                    (frame.width, frame.height),
+                    (1280, 720),
+                    "each record comes with its picture"
+                );
+                seen.push((track.frame, track.fit_rms_px));
+                Ok(())
+            },
+        )?;
+        let first = seen.first().ok_or("no frame reported")?.0;
+        let frames: Vec<u64> = seen.iter().map(|s| s.0).collect();
+        let expected: Vec<u64> = (first..first + seen.len() as u64).collect();
+        assert_eq!(
+            frames, expected,
+            "start {start_s:?}: every frame once, in order"
+        );
+        assert_eq!(frames.len(), 180 - first as usize);
+        let kept: Vec<(u64, Option<f64>)> = trial
+            .frames
+            .iter()
+            .map(|t| (t.frame, t.fit_rms_px))
+            .collect();
+        assert_eq!(
+            seen, kept,
+            "start {start_s:?}: the record reported is the one kept"
+        );
+    }
+    Ok(())
+}
