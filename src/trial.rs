@@ -141,7 +141,7 @@ pub fn look_back(tracker: &Tracker, mut held: Vec<Held>, per_frame: f64) -> Vec<
         .into_iter()
         .map(|b| vec![(b, -track::LOOK_BACK_MARGIN)])
         .collect();
-    take_least_cost(run, others, None, &last[0].1, per_frame);
+    take_least_cost(run, others, None, Some(&last[0].1), per_frame);
     held
 }
 
@@ -166,7 +166,7 @@ fn take_least_cost(
     run: &mut [Held],
     mut others: Vec<Vec<(FrameTrack, f64)>>,
     before: Option<&FrameTrack>,
-    after: &FrameTrack,
+    after: Option<&FrameTrack>,
     per_frame: f64,
 ) {
     let candidates: Vec<Vec<(&FrameTrack, f64)>> = run
@@ -256,7 +256,7 @@ pub fn retrack_back(
                 .collect()
         })
         .collect();
-    take_least_cost(&mut held, others, before, after, per_frame);
+    take_least_cost(&mut held, others, before, Some(after), per_frame);
     held
 }
 
@@ -380,7 +380,7 @@ fn report(
 fn least_cost_records(
     candidates: &[Vec<(&FrameTrack, f64)>],
     before: Option<&FrameTrack>,
-    after: &FrameTrack,
+    after: Option<&FrameTrack>,
     per_frame: f64,
 ) -> Vec<usize> {
     let n = candidates.len();
@@ -432,7 +432,7 @@ fn least_cost_records(
     let mut c = (0..last.len())
         .filter(|&c| last[c].0.is_finite())
         .min_by(|&a, &b| {
-            let end = |c: usize| last[c].0 + jump(candidates[n - 1][c].0, after);
+            let end = |c: usize| last[c].0 + after.map_or(0.0, |a| jump(candidates[n - 1][c].0, a));
             end(a).total_cmp(&end(b))
         })
         .unwrap_or(0);
@@ -609,6 +609,15 @@ pub fn run(
         }
     }
     if let Some((calibration, _)) = calibrated.as_ref() {
+        // A run of frames not fitted well at the clip's end has no frame after it to
+        // be tracked back from: each frame takes its own record or the other fit's,
+        // as they follow on from the frame before the run least jumpily.
+        let others = alternatives
+            .into_iter()
+            .map(|a| a.map(|r| (r, 0.0)).into_iter().collect())
+            .collect();
+        let per_frame = PLAUSIBLE_SPEED * body_length / info.fps;
+        take_least_cost(&mut pending, others, frames.last(), None, per_frame);
         for (earlier, track) in pending {
             on_frame(&earlier, &track, &info, calibration)?;
             frames.push(track);
@@ -829,7 +838,7 @@ mod tests {
                     .collect()
             })
             .collect();
-        least_cost_records(&candidates, before, after, per_frame)
+        least_cost_records(&candidates, before, Some(after), per_frame)
             .into_iter()
             .map(|c| c == 1)
             .collect()
@@ -940,14 +949,14 @@ mod tests {
         let f2 = record(2, 0.2, Some(0.5));
         let candidates = vec![vec![(&f1, 0.0), (&b1, 0.0), (&a1, 0.0)], vec![(&f2, 0.0)]];
         assert_eq!(
-            least_cost_records(&candidates, Some(&before), &after, 1.0),
+            least_cost_records(&candidates, Some(&before), Some(&after), 1.0),
             [2, 0]
         );
         // An offset tips a tie: two records alike but for it.
         let (x, y) = (record(1, 0.1, Some(0.5)), record(1, 0.1, Some(0.5)));
         let candidates = vec![vec![(&x, 0.0), (&y, -0.01)]];
         assert_eq!(
-            least_cost_records(&candidates, Some(&before), &after, 1.0),
+            least_cost_records(&candidates, Some(&before), Some(&after), 1.0),
             [1]
         );
     }
@@ -962,6 +971,21 @@ mod tests {
         b.bands[2].as_mut().unwrap().floor.y = 4.0;
         assert!((band_motion(&a, &b).unwrap() - 5.0).abs() < 1e-12);
         assert_eq!(band_motion(&a, &record(1, 0.0, None)), None);
+    }
+
+    #[test]
+    fn a_run_at_the_clips_end_takes_the_records_that_follow_on_from_the_frame_before() {
+        // No frame after the run: only the jumps from the frame before it count.
+        let before = record(0, 0.0, Some(0.2));
+        let (f1, a1) = (record(1, 30.0, Some(0.9)), record(1, 0.2, Some(1.0)));
+        let (f2, a2) = (record(2, 30.1, Some(0.9)), record(2, 0.4, Some(1.0)));
+        let candidates = vec![vec![(&f1, 0.0), (&a1, 0.0)], vec![(&f2, 0.0), (&a2, 0.0)]];
+        assert_eq!(
+            least_cost_records(&candidates, Some(&before), None, 1.0),
+            [1, 1]
+        );
+        // Nothing before it either: the better scores.
+        assert_eq!(least_cost_records(&candidates, None, None, 1.0), [0, 0]);
     }
 
     fn held(frame: u64, bytes: usize) -> Held {
