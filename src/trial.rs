@@ -323,8 +323,8 @@ impl Outbox {
     }
 
     /// What can be reported now, in order: everything queued, unless a look-back is
-    /// in flight that has not finished and the frames behind it hold less than
-    /// [`WAITING_BYTES`].
+    /// in flight that has not finished and the frames behind it leave room within
+    /// [`WAITING_BYTES`] for one more like the last.
     fn ready(&mut self) -> Vec<Held> {
         let bytes: usize = self.waiting.iter().map(|(f, _)| f.bgr.len()).sum();
         // Room for one more frame like the last?
