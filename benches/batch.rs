@@ -2,8 +2,9 @@
 //!
 //! The same six-row manifest as `tests/batch.rs` (the two bundled clips at three
 //! stated frequencies each, with `--gait`, so every trial also runs the gait model),
-//! run with `--jobs 1` and `--jobs 2 --force` into one folder; the wall times and
-//! their ratio are printed.
+//! run with `--jobs 1` and `--jobs 2`, each into a folder of its own (so that
+//! neither finds the other's model cache); the wall times and their ratio are
+//! printed.
 #![allow(clippy::print_stdout)]
 
 use std::path::Path;
@@ -33,9 +34,11 @@ fn main() -> Result<()> {
         }
     }
     std::fs::write(&manifest, text)?;
-    let out = dir.path().join("out");
     let mut times = Vec::new();
     for jobs in ["1", "2"] {
+        // A folder of its own for each run: the gait model's cache (`.model-cache`)
+        // of the first would spare the second its inverse kinematics.
+        let out = dir.path().join(format!("out-{jobs}"));
         let start = Instant::now();
         let status = Command::new(exe)
             .arg("batch")
