@@ -596,17 +596,12 @@ pub fn run(
         let ready = outbox.ready();
         report(ready, &mut frames, |f, t| on_frame(f, t, info, calibration))
     })?;
-    for (earlier, track) in outbox.finish() {
-        if let Some((calibration, _)) = calibrated.as_ref() {
-            on_frame(&earlier, &track, &info, calibration)?;
-        }
-        frames.push(track);
-    }
     if let (Some(held), Some((calibration, tracker))) = (startup, calibrated.as_ref()) {
-        for (earlier, track) in release(tracker, held, restarts_at_first, info.fps) {
-            on_frame(&earlier, &track, &info, calibration)?;
-            frames.push(track);
-        }
+        // (The outbox is empty: the start-up frames never reached it.)
+        let released = release(tracker, held, restarts_at_first, info.fps);
+        report(released, &mut frames, |f, t| {
+            on_frame(f, t, &info, calibration)
+        })?;
     }
     if let Some((calibration, _)) = calibrated.as_ref() {
         // A run of frames not fitted well at the clip's end has no frame after it to
@@ -617,11 +612,14 @@ pub fn run(
             .map(|a| a.map(|r| (r, 0.0)).into_iter().collect())
             .collect();
         let per_frame = PLAUSIBLE_SPEED * body_length / info.fps;
+        // The look-back in flight, and the frames behind it, come first.
+        report(outbox.finish(), &mut frames, |f, t| {
+            on_frame(f, t, &info, calibration)
+        })?;
         take_least_cost(&mut pending, others, frames.last(), None, per_frame);
-        for (earlier, track) in pending {
-            on_frame(&earlier, &track, &info, calibration)?;
-            frames.push(track);
-        }
+        report(pending, &mut frames, |f, t| {
+            on_frame(f, t, &info, calibration)
+        })?;
     }
     let Some((calibration, tracker)) = calibrated else {
         return Err(Error::Video {
