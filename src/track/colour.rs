@@ -103,6 +103,14 @@ impl Cone {
     /// The saturation share `a` of `rgb` along the cone, if its brightness and hue
     /// are the cone's (any share; the callers bound it).
     fn share(&self, rgb: [f64; 3]) -> Option<f64> {
+        let (c, a) = self.along(rgb)?;
+        self.within(&c, a).then_some(a)
+    }
+
+    /// The brightness test, then the chromaticity `c` of `rgb` and its share `a`
+    /// along the cone (the first half of [`Cone::share`]).
+    #[inline]
+    fn along(&self, rgb: [f64; 3]) -> Option<([f64; 3], f64)> {
         let sum: f64 = rgb.iter().sum();
         let ratio = sum / self.brightness;
         if !(1.0 / BRIGHTNESS_FACTOR..=BRIGHTNESS_FACTOR).contains(&ratio) {
@@ -111,11 +119,19 @@ impl Cone {
         let c = chroma(rgb)?;
         let d = self.d;
         let a = (c[0] * d[0] + c[1] * d[1] + c[2] * d[2]) / self.dd;
+        Some((c, a))
+    }
+
+    /// Whether chromaticity `c` of share `a` lies in the hue cone (the second half
+    /// of [`Cone::share`]).
+    #[inline]
+    fn within(&self, c: &[f64; 3], a: f64) -> bool {
+        let d = self.d;
         let perp: f64 = (0..3)
             .map(|k| (c[k] - a * d[k]).powi(2))
             .sum::<f64>()
             .sqrt();
-        (perp <= CONE_HALF_WIDTH * a * self.norm).then_some(a)
+        perp <= CONE_HALF_WIDTH * a * self.norm
     }
 }
 
@@ -204,8 +220,10 @@ impl ColourTable {
             return 0.0;
         };
         let rgb = [f64::from(bgr[2]), f64::from(bgr[1]), f64::from(bgr[0])];
-        match cone.share(rgb) {
-            Some(a) if a > SOFT_FROM && a <= MAX_SATURATION_SHARE => {
+        // The share's range first: most pixels about a band (skin, floor) fail it,
+        // and the hue test costs a square root.
+        match cone.along(rgb) {
+            Some((c, a)) if a > SOFT_FROM && a <= MAX_SATURATION_SHARE && cone.within(&c, a) => {
                 ((a - SOFT_FROM) / (SOFT_TO - SOFT_FROM)).min(1.0)
             }
             _ => 0.0,
@@ -292,20 +310,20 @@ pub fn find_candidates_in(
     // Class and label arrays of the region only (half-size pixels x0..x1, y0..y1).
     let (rw, rh) = (x1.saturating_sub(x0), y1.saturating_sub(y0));
     let mut class = vec![NONE; rw * rh];
+    // Each byte of a row pair summed down the pair first (a loop the compiler
+    // vectorises), then each cell's two columns: the same sums as the four pixels'.
+    let mut pair = vec![0u16; rw * 6];
     for y in y0..y1 {
         // The two full-resolution rows of half-size row y, from pixel 2·x0 to 2·x1.
         let row = |r: usize| &frame.bgr[(r * fw + 2 * x0) * 3..(r * fw + 2 * x1) * 3];
         let (top, bottom) = (row(2 * y), row(2 * y + 1));
+        for ((sum, a), b) in pair.iter_mut().zip(top).zip(bottom) {
+            *sum = u16::from(*a) + u16::from(*b);
+        }
         let out = &mut class[(y - y0) * rw..(y - y0 + 1) * rw];
-        for ((a, b), cell) in top
-            .chunks_exact(6)
-            .zip(bottom.chunks_exact(6))
-            .zip(out.iter_mut())
-        {
+        for (s, cell) in pair.chunks_exact(6).zip(out.iter_mut()) {
             // The 5-bit level of the mean of the four pixels: (sum / 4) >> 3.
-            let level = |c: usize| {
-                (a[c] as usize + a[c + 3] as usize + b[c] as usize + b[c + 3] as usize) >> 5
-            };
+            let level = |c: usize| usize::from(s[c] + s[c + 3]) >> 5;
             *cell = table.class_of(level(2), level(1), level(0));
         }
     }
@@ -415,17 +433,9 @@ pub fn soften(
     let mut known = vec![f64::NAN; (side * side) as usize];
     for _ in 0..SOFT_STEPS {
         let centre = out.centre;
-        let [sw, su, sv, suu, suv, svv] = window_moments(frame, centre, radius, |u, v, bgr| {
-            let (i, j) = (u - bu, v - bv);
-            if !(0..side).contains(&i) || !(0..side).contains(&j) {
-                return table.membership(class, bgr);
-            }
-            let slot = &mut known[(j * side + i) as usize];
-            if slot.is_nan() {
-                *slot = table.membership(class, bgr);
-            }
-            *slot
-        });
+        let weigh = |bgr: &[u8]| table.membership(class, bgr);
+        let [sw, su, sv, suu, suv, svv] =
+            cached_moments(frame, centre, radius, (bu, bv, side), &mut known, weigh);
         if sw <= 0.0 {
             break;
         }
@@ -460,6 +470,38 @@ fn window_moments(
     radius: f64,
     mut weight: impl FnMut(i64, i64, &[u8]) -> f64,
 ) -> [f64; 6] {
+    let mut m = [0.0; 6];
+    disc_rows(frame, centre, radius, |v, dv, first, pixels| {
+        for (u, bgr) in (first..).zip(pixels.chunks_exact(3)) {
+            let k = weight(u, v, bgr);
+            if k > 0.0 {
+                add_moments(&mut m, k, u as f64 - centre.x, dv);
+            }
+        }
+    });
+    m
+}
+
+/// Adds a pixel of weight `k` at offset `(du, dv)` to `m` ([`window_moments`]).
+#[inline]
+fn add_moments(m: &mut [f64; 6], k: f64, du: f64, dv: f64) {
+    m[0] += k;
+    m[1] += k * du;
+    m[2] += k * dv;
+    m[3] += k * du * du;
+    m[4] += k * du * dv;
+    m[5] += k * dv * dv;
+}
+
+/// Each row `v` of the frame's pixels within `radius` of `centre`, top to bottom:
+/// `row(v, dv, first, pixels)` with `dv` the row's offset from the centre and
+/// `pixels` the BGR bytes of its pixels in the disc, the first in column `first`.
+fn disc_rows(
+    frame: &Frame,
+    centre: Point2<f64>,
+    radius: f64,
+    mut row: impl FnMut(i64, f64, i64, &[u8]),
+) {
     let (w, h) = (frame.width as i64, frame.height as i64);
     let r2 = radius * radius;
     let (u0, u1) = (
@@ -470,28 +512,67 @@ fn window_moments(
         ((centre.y - radius).floor() as i64).max(0),
         ((centre.y + radius).ceil() as i64).min(h - 1),
     );
-    let mut m = [0.0; 6];
     for v in v0..=v1 {
         let dv = v as f64 - centre.y;
         let Some((first, last)) = disc_row(centre.x, dv * dv, r2, u0, u1) else {
             continue;
         };
-        let row = (v * w) as usize;
-        let pixels = &frame.bgr[(row + first as usize) * 3..(row + last as usize + 1) * 3];
-        for (u, bgr) in (first..=last).zip(pixels.chunks_exact(3)) {
-            let k = weight(u, v, bgr);
-            if k <= 0.0 {
-                continue;
-            }
-            let du = u as f64 - centre.x;
-            m[0] += k;
-            m[1] += k * du;
-            m[2] += k * dv;
-            m[3] += k * du * du;
-            m[4] += k * du * dv;
-            m[5] += k * dv * dv;
-        }
+        let at = (v * w) as usize;
+        row(
+            v,
+            dv,
+            first,
+            &frame.bgr[(at + first as usize) * 3..(at + last as usize + 1) * 3],
+        );
     }
+}
+
+/// [`window_moments`] with each pixel's weight `weigh(bgr)` kept in `known`, a
+/// `side × side` box of weights (NaN until worked out) whose corner is the pixel
+/// `(bu, bv)`; pixels outside the box are weighed afresh. The same sums in the same
+/// order as [`window_moments`], so the same moments to the last bit.
+fn cached_moments(
+    frame: &Frame,
+    centre: Point2<f64>,
+    radius: f64,
+    (bu, bv, side): (i64, i64, i64),
+    known: &mut [f64],
+    weigh: impl Fn(&[u8]) -> f64,
+) -> [f64; 6] {
+    let mut m = [0.0; 6];
+    disc_rows(frame, centre, radius, |v, dv, first, pixels| {
+        let n = pixels.len() / 3;
+        let j = v - bv;
+        if (0..side).contains(&j) && first >= bu && first + n as i64 - bu <= side {
+            // The whole row in the box: its weights side by side.
+            let at = (j * side + first - bu) as usize;
+            for (t, slot) in known[at..at + n].iter_mut().enumerate() {
+                if slot.is_nan() {
+                    *slot = weigh(&pixels[3 * t..3 * t + 3]);
+                }
+                let k = *slot;
+                if k > 0.0 {
+                    add_moments(&mut m, k, (first + t as i64) as f64 - centre.x, dv);
+                }
+            }
+        } else {
+            for (u, bgr) in (first..).zip(pixels.chunks_exact(3)) {
+                let i = u - bu;
+                let k = if (0..side).contains(&i) && (0..side).contains(&j) {
+                    let slot = &mut known[(j * side + i) as usize];
+                    if slot.is_nan() {
+                        *slot = weigh(bgr);
+                    }
+                    *slot
+                } else {
+                    weigh(bgr)
+                };
+                if k > 0.0 {
+                    add_moments(&mut m, k, u as f64 - centre.x, dv);
+                }
+            }
+        }
+    });
     m
 }
 
@@ -618,31 +699,35 @@ pub fn covered_centre(
             }
         }
     }
+    // Maxima by comparison: the tints are numbers or −∞, never NaN.
+    let most = |a: f64, b: f64| if b > a { b } else { a };
     let mut across = vec![f64::NEG_INFINITY; bw * bh];
-    for j in 0..bh {
-        let row = &own[j * bw..(j + 1) * bw];
+    for (row, out) in own.chunks_exact(bw).zip(across.chunks_exact_mut(bw)) {
         for i in 0..bw {
             let mut m = row[i];
             if i > 0 {
-                m = m.max(row[i - 1]);
+                m = most(m, row[i - 1]);
             }
             if i + 1 < bw {
-                m = m.max(row[i + 1]);
+                m = most(m, row[i + 1]);
             }
-            across[j * bw + i] = m;
+            out[i] = m;
         }
     }
     let mut beside = vec![f64::NEG_INFINITY; bw * bh];
     for j in 0..bh {
-        for i in 0..bw {
-            let mut m = across[j * bw + i];
-            if j > 0 {
-                m = m.max(across[(j - 1) * bw + i]);
+        let here = &across[j * bw..(j + 1) * bw];
+        let out = &mut beside[j * bw..(j + 1) * bw];
+        out.copy_from_slice(here);
+        if j > 0 {
+            for (o, &a) in out.iter_mut().zip(&across[(j - 1) * bw..j * bw]) {
+                *o = most(*o, a);
             }
-            if j + 1 < bh {
-                m = m.max(across[(j + 1) * bw + i]);
+        }
+        if j + 1 < bh {
+            for (o, &a) in out.iter_mut().zip(&across[(j + 1) * bw..(j + 2) * bw]) {
+                *o = most(*o, a);
             }
-            beside[j * bw + i] = m;
         }
     }
     // The background's tint: the median of the pixels about the band, not next
