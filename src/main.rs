@@ -661,6 +661,7 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
             end_s: args.end,
         },
         freq_hz: args.freq,
+        pictures: args.overlay,
     };
     let bar = progress_bar(args.quiet);
     bar.set_style(
@@ -683,7 +684,8 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
                 bar.set_length(info.container_frames);
             }
             bar.inc(1);
-            if args.overlay {
+            // The pictures come only with --overlay (`TrialOptions::pictures`).
+            if let Some(frame) = frame {
                 if overlay.is_none() {
                     overlay = Some(report::track::Overlay::create(
                         &overlay_path,

@@ -19,6 +19,11 @@ pub struct TrialOptions {
     pub track: TrackOptions,
     /// The gait frequency, if known (Hz).
     pub freq_hz: Option<f64>,
+    /// Hand each frame's picture to `run`'s `on_frame` (for the overlay). Without
+    /// it, `on_frame` gets none, and a tracked frame's picture is let go as soon as
+    /// no look-back can need it: the frames waiting behind a look-back hold only
+    /// their records.
+    pub pictures: bool,
 }
 
 /// Where the gait frequency came from.
@@ -262,7 +267,8 @@ pub fn retrack_back(
 
 /// Most bytes of pictures that the frames reported after a look-back may hold while
 /// they wait behind it ([`Outbox`]) before the tracker's thread waits for it: 36
-/// frames of 1280 × 720.
+/// frames of 1280 × 720. Without [`TrialOptions::pictures`] they hold none, and
+/// the tracker's thread never waits for a look-back on their account.
 pub const WAITING_BYTES: usize = 96 << 20;
 
 /// A look-back ([`look_back`], [`retrack_back`]) to run beside the tracker.
@@ -275,13 +281,23 @@ type Work = Box<dyn FnOnce() -> Vec<Held> + Send>;
 /// after it wait behind it, up to [`WAITING_BYTES`] of pictures. The thread starts
 /// from the tracker's thread's warm start ([`track::body::WarmStart`]), so the
 /// look-back finds the records the tracker's thread would have.
-#[derive(Default)]
 struct Outbox {
     job: Option<std::thread::JoinHandle<Vec<Held>>>,
     waiting: Vec<Held>,
+    /// Whether the frames queued keep their pictures ([`TrialOptions::pictures`]).
+    pictures: bool,
 }
 
 impl Outbox {
+    /// An empty outbox whose frames keep their pictures only with `pictures`.
+    fn new(pictures: bool) -> Outbox {
+        Outbox {
+            job: None,
+            waiting: Vec::new(),
+            pictures,
+        }
+    }
+
     /// Starts `work` on a second thread (here, where no thread can be started), and
     /// returns what was queued before it, to be reported now (the look-back in
     /// flight, if any, waited for first).
@@ -317,8 +333,12 @@ impl Outbox {
         done
     }
 
-    /// Queues `held` to be reported after everything before it.
-    fn push(&mut self, held: Held) {
+    /// Queues `held` to be reported after everything before it (its picture let
+    /// go, unless the outbox keeps pictures: no look-back reads a frame queued here).
+    fn push(&mut self, mut held: Held) {
+        if !self.pictures {
+            held.0.bgr = Vec::new();
+        }
         self.waiting.push(held);
     }
 
@@ -362,10 +382,11 @@ impl Drop for Outbox {
 fn report(
     held: Vec<Held>,
     frames: &mut Vec<FrameTrack>,
-    mut on_frame: impl FnMut(&Frame, &FrameTrack) -> Result<()>,
+    pictures: bool,
+    mut on_frame: impl FnMut(Option<&Frame>, &FrameTrack) -> Result<()>,
 ) -> Result<()> {
     for (frame, track) in held {
-        on_frame(&frame, &track)?;
+        on_frame(pictures.then_some(&frame), &track)?;
         frames.push(track);
     }
     Ok(())
@@ -469,14 +490,15 @@ impl Trial {
     }
 }
 
-/// Runs the main job on `video`; `on_frame` sees every processed frame and its track
+/// Runs the main job on `video`; `on_frame` sees every processed frame's track, in
+/// the clip's order, with its picture where [`TrialOptions::pictures`] asks for it
 /// (for the overlay and the progress bar).
 pub fn run(
     video_path: &Path,
     layout: &FloorLayout,
     robot: &RobotSpec,
     options: &TrialOptions,
-    mut on_frame: impl FnMut(&Frame, &FrameTrack, &VideoInfo, &FloorCalibration) -> Result<()>,
+    mut on_frame: impl FnMut(Option<&Frame>, &FrameTrack, &VideoInfo, &FloorCalibration) -> Result<()>,
 ) -> Result<Trial> {
     if let Some(f) = options.freq_hz {
         if !(f.is_finite() && f > 0.0 && f <= 100.0) {
@@ -521,7 +543,8 @@ pub fn run(
         }
     };
     let mut pending: Vec<Held> = Vec::new();
-    let mut outbox = Outbox::default();
+    let pictures = options.pictures;
+    let mut outbox = Outbox::new(pictures);
     // The other explanation of each frame in `pending`, where its fit had one.
     let mut alternatives: Vec<Option<FrameTrack>> = Vec::new();
     let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
@@ -552,12 +575,16 @@ pub fn run(
                     let (copy, per_frame) =
                         (tracker.clone(), PLAUSIBLE_SPEED * body_length / info.fps);
                     let ready = outbox.spawn(move || look_back(&copy, held, per_frame));
-                    report(ready, &mut frames, |f, t| on_frame(f, t, info, calibration))?;
+                    report(ready, &mut frames, pictures, |f, t| {
+                        on_frame(f, t, info, calibration)
+                    })?;
                 } else {
                     held.into_iter().for_each(|h| outbox.push(h));
                 }
                 let ready = outbox.ready();
-                report(ready, &mut frames, |f, t| on_frame(f, t, info, calibration))?;
+                report(ready, &mut frames, pictures, |f, t| {
+                    on_frame(f, t, info, calibration)
+                })?;
             }
             return Ok(());
         }
@@ -567,13 +594,15 @@ pub fn run(
             // One look-back at a time, each measured against the record reported just
             // before its run.
             let ready = outbox.finish();
-            report(ready, &mut frames, |f, t| on_frame(f, t, info, calibration))?;
+            report(ready, &mut frames, pictures, |f, t| {
+                on_frame(f, t, info, calibration)
+            })?;
             let run = std::mem::take(&mut pending);
             let alts = std::mem::take(&mut alternatives);
             let before = frames.last();
             if run.len() == 1 {
                 let records = retrack_back(tracker, before, &tracked, per_frame, run, alts);
-                report(records, &mut frames, |f, t| {
+                report(records, &mut frames, pictures, |f, t| {
                     on_frame(f, t, info, calibration)
                 })?;
             } else {
@@ -582,7 +611,7 @@ pub fn run(
                 let earlier = outbox.spawn(move || {
                     retrack_back(&copy, before.as_ref(), &after, per_frame, run, alts)
                 });
-                report(earlier, &mut frames, |f, t| {
+                report(earlier, &mut frames, pictures, |f, t| {
                     on_frame(f, t, info, calibration)
                 })?;
             }
@@ -594,12 +623,14 @@ pub fn run(
             outbox.push((frame, tracked));
         }
         let ready = outbox.ready();
-        report(ready, &mut frames, |f, t| on_frame(f, t, info, calibration))
+        report(ready, &mut frames, pictures, |f, t| {
+            on_frame(f, t, info, calibration)
+        })
     })?;
     if let (Some(held), Some((calibration, tracker))) = (startup, calibrated.as_ref()) {
         // (The outbox is empty: the start-up frames never reached it.)
         let released = release(tracker, held, restarts_at_first, info.fps);
-        report(released, &mut frames, |f, t| {
+        report(released, &mut frames, pictures, |f, t| {
             on_frame(f, t, &info, calibration)
         })?;
     }
@@ -613,11 +644,11 @@ pub fn run(
             .collect();
         let per_frame = PLAUSIBLE_SPEED * body_length / info.fps;
         // The look-back in flight, and the frames behind it, come first.
-        report(outbox.finish(), &mut frames, |f, t| {
+        report(outbox.finish(), &mut frames, pictures, |f, t| {
             on_frame(f, t, &info, calibration)
         })?;
         take_least_cost(&mut pending, others, frames.last(), None, per_frame);
-        report(pending, &mut frames, |f, t| {
+        report(pending, &mut frames, pictures, |f, t| {
             on_frame(f, t, &info, calibration)
         })?;
     }
@@ -1001,7 +1032,7 @@ mod tests {
 
     #[test]
     fn frames_after_a_look_back_in_flight_wait_behind_it_in_the_clips_order() {
-        let mut outbox = Outbox::default();
+        let mut outbox = Outbox::new(true);
         outbox.push(held(0, 3));
         let (go, wait) = std::sync::mpsc::channel::<()>();
         let before = outbox.spawn(move || {
@@ -1025,7 +1056,7 @@ mod tests {
 
     #[test]
     fn a_look_back_in_flight_is_waited_for_once_the_frames_behind_it_fill_their_bytes() {
-        let mut outbox = Outbox::default();
+        let mut outbox = Outbox::new(true);
         let (go, wait) = std::sync::mpsc::channel::<()>();
         let none = outbox.spawn(move || {
             let _ = wait.recv_timeout(std::time::Duration::from_secs(10));
@@ -1050,6 +1081,29 @@ mod tests {
     }
 
     #[test]
+    fn without_pictures_the_frames_behind_a_look_back_let_theirs_go_and_never_fill() {
+        let mut outbox = Outbox::new(false);
+        let (go, wait) = std::sync::mpsc::channel::<()>();
+        let none = outbox.spawn(move || {
+            let _ = wait.recv_timeout(std::time::Duration::from_secs(10));
+            vec![held(0, 3)]
+        });
+        assert!(none.is_empty());
+        for f in 1..=4 {
+            outbox.push(held(f, WAITING_BYTES / 2));
+            // With pictures, the second of these would have made the tracker wait.
+            assert!(
+                outbox.ready().is_empty(),
+                "frame {f} waits, holding no picture"
+            );
+        }
+        go.send(()).expect("the look-back waits for it");
+        let out = outbox.finish();
+        assert_eq!(order(&out), [0, 1, 2, 3, 4]);
+        assert!(out[1..].iter().all(|(f, _)| f.bgr.is_empty()));
+    }
+
+    #[test]
     fn a_look_back_starts_from_the_tracker_threads_warm_start() {
         // What the second thread computes depends on the hull's warm start in its last
         // bits; it is the tracker's thread's, not a fresh thread's.
@@ -1067,7 +1121,7 @@ mod tests {
         let at = Point2::new(0.6, 0.3);
         body::lower_hull_height(&points, &at);
         let here = format!("{:?}", body::WarmStart::here());
-        let mut outbox = Outbox::default();
+        let mut outbox = Outbox::new(true);
         let (tell, heard) = std::sync::mpsc::channel();
         let none = outbox.spawn(move || {
             let _ = tell.send(format!("{:?}", body::WarmStart::here()));

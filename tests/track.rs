@@ -558,34 +558,55 @@ fn the_centroids_set_aside_are_frames_fitted_wrong_and_are_marked() -> TestResul
 /// Every frame is reported once, in the clip's order, with the record the trial
 /// keeps, while the look-backs run on a second thread and the frames after them wait
 /// (the sidewinding sample has runs of frames not fitted well in every gait cycle;
-/// started at 0.5 s, its first frames are such a run too).
+/// started at 0.5 s, its first frames are such a run too); with its picture where
+/// the pictures are asked for (the overlay), and without, the same records.
 #[test]
 fn every_frame_is_reported_once_in_order_with_the_record_kept() -> TestResult {
     let dir = repo_path("samples/sidewinding");
     let layout = FloorLayout::load(&dir.join("floor.toml"))?;
     let robot = RobotSpec::load(&dir.join("robot.toml"))?;
-    for start_s in [None, Some(0.5)] {
+    let mut with_pictures = None;
+    for (start_s, pictures) in [(None, true), (Some(0.5), true), (None, false)] {
         let mut options = TrialOptions {
             freq_hz: Some(1.0),
+            pictures,
             ..Default::default()
         };
         options.track.start_s = start_s;
         let mut seen: Vec<(u64, Option<f64>)> = Vec::new();
+        let mut pictured = 0;
         let trial = trial::run(
             &dir.join("video.mp4"),
             &layout,
             &robot,
             &options,
             |frame, track, _, _| {
-                assert_eq!(
-                    (frame.width, frame.height),
-                    (1280, 720),
-                    "each record comes with its picture"
-                );
+                if let Some(frame) = frame {
+                    assert_eq!(
+                        (frame.width, frame.height, frame.bgr.len()),
+                        (1280, 720, 1280 * 720 * 3),
+                        "a record's picture is the whole frame"
+                    );
+                    pictured += 1;
+                }
                 seen.push((track.frame, track.fit_rms_px));
                 Ok(())
             },
         )?;
+        let expected_pictures = if pictures { seen.len() } else { 0 };
+        assert_eq!(
+            pictured, expected_pictures,
+            "start {start_s:?}: pictures {pictures}: a picture with each record or none"
+        );
+        match (start_s, pictures) {
+            (None, true) => with_pictures = Some(seen.clone()),
+            (None, false) => assert_eq!(
+                Some(&seen),
+                with_pictures.as_ref(),
+                "without the pictures, the same records"
+            ),
+            _ => {}
+        }
         let first = seen.first().ok_or("no frame reported")?.0;
         let frames: Vec<u64> = seen.iter().map(|s| s.0).collect();
         let expected: Vec<u64> = (first..first + seen.len() as u64).collect();
