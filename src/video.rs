@@ -1,5 +1,6 @@
 //! The only code that opens or writes a video: [`FrameSource`] and [`FrameSink`],
-//! over OpenCV's `VideoCapture` and `VideoWriter` (FFmpeg underneath).
+//! over OpenCV's `VideoCapture` and `VideoWriter` (FFmpeg underneath), and
+//! [`EncoderPipe`], which writes the overlay through an `ffmpeg` process.
 //!
 //! Frames cross this boundary as plain BGR bytes ([`Frame`]), so the rest of the
 //! library needs no OpenCV types.
@@ -140,6 +141,177 @@ impl FrameSink {
             path: self.path.clone(),
             message: e.to_string(),
         })
+    }
+}
+
+/// Writes BGR frames into an H.264 `.mp4` through an `ffmpeg` child process (frames
+/// on its standard input), with x264's `veryfast` preset at `-crf 23`. OpenCV's
+/// writer offers no preset: its x264 runs at `medium`, which cost the main job with
+/// `--overlay` on the sidewinding sample about 28 ms of CPU per 720p frame (an
+/// `ffmpeg -c:v libx264` of the clip alone: 5.1 s of CPU for its 180 frames at
+/// `medium`, 2.1 s at `veryfast`; at the same CRF `veryfast`'s file is a third
+/// smaller, its picture a little softer: an overlay is for looking at). The encoder
+/// runs in a process group of its own, so a Ctrl-C at the terminal reaches only this
+/// process, which then stops it ([`EncoderPipe::abandon`]).
+pub struct EncoderPipe {
+    child: std::process::Child,
+    stdin: Option<std::process::ChildStdin>,
+    stderr: Option<std::thread::JoinHandle<String>>,
+    path: PathBuf,
+    size: (u32, u32),
+}
+
+impl EncoderPipe {
+    /// Starts `program` (`ffmpeg`) writing `width × height` frames at `fps` into
+    /// `path`; `Ok(None)` where `program` is not there to run (the caller then
+    /// writes another way).
+    pub fn create(
+        program: &str,
+        path: &Path,
+        fps: f64,
+        width: u32,
+        height: u32,
+    ) -> Result<Option<EncoderPipe>> {
+        use std::os::unix::process::CommandExt;
+        use std::process::{Command, Stdio};
+        let write_error = |message: String| Error::Write {
+            path: path.to_path_buf(),
+            message,
+        };
+        if width == 0 || height == 0 || !(fps.is_finite() && fps > 0.0) {
+            return Err(write_error(format!(
+                "cannot write {width}×{height} frames at {fps} fps"
+            )));
+        }
+        // 4:2:0 needs an even size: an odd last column or row is padded (black).
+        let pad = format!("pad={}:{}", width.div_ceil(2) * 2, height.div_ceil(2) * 2);
+        let spawned = Command::new(program)
+            .args(["-v", "error", "-y", "-f", "rawvideo", "-pix_fmt", "bgr24"])
+            .args(["-video_size", &format!("{width}x{height}")])
+            .args(["-framerate", &format!("{fps}"), "-i", "pipe:0", "-an"])
+            .args(["-vf", &pad, "-c:v", "libx264", "-preset", "veryfast"])
+            .args([
+                "-crf",
+                "23",
+                "-pix_fmt",
+                "yuv420p",
+                "-movflags",
+                "+faststart",
+            ])
+            .args(["-f", "mp4"])
+            .arg(path)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .process_group(0)
+            .spawn();
+        let mut child = match spawned {
+            Ok(child) => child,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(write_error(format!("cannot start {program}: {e}"))),
+        };
+        let stdin = child.stdin.take();
+        let stderr = child.stderr.take().map(|mut err| {
+            std::thread::spawn(move || {
+                let mut text = String::new();
+                let _ = std::io::Read::read_to_string(&mut err, &mut text);
+                text
+            })
+        });
+        Ok(Some(EncoderPipe {
+            child,
+            stdin,
+            stderr,
+            path: path.to_path_buf(),
+            size: (width, height),
+        }))
+    }
+
+    /// Appends one frame of the video's size (BGR bytes, row-major).
+    pub fn write_bgr(&mut self, width: u32, height: u32, bgr: &[u8]) -> Result<()> {
+        if (width, height) != self.size || bgr.len() != (width * height * 3) as usize {
+            return Err(self.error("frame size differs from the video's".into()));
+        }
+        let written = match self.stdin.as_mut() {
+            Some(stdin) => std::io::Write::write_all(stdin, bgr),
+            None => Err(std::io::ErrorKind::BrokenPipe.into()),
+        };
+        written.map_err(|e| {
+            // The encoder stopped: its own words say why.
+            self.stdin = None;
+            let _ = self.child.wait();
+            let said = self.said();
+            self.error(format!("the encoder stopped ({e}){said}"))
+        })
+    }
+
+    /// Appends one OpenCV BGR image of the video's size.
+    pub fn write_mat(&mut self, mat: &Mat) -> Result<()> {
+        if mat.typ() != CV_8UC3 {
+            return Err(self.error("image type differs from the video's".into()));
+        }
+        let (width, height) = (mat.cols() as u32, mat.rows() as u32);
+        let bytes = if mat.is_continuous() {
+            mat.data_bytes().map_err(|e| self.error(e.to_string()))?
+        } else {
+            return Err(self.error("image rows are not contiguous".into()));
+        };
+        self.write_bgr(width, height, bytes)
+    }
+
+    /// Flushes and closes the file: the encoder's end of input, then its exit.
+    pub fn finish(mut self) -> Result<()> {
+        self.stdin = None;
+        let status = self.child.wait();
+        let said = self.said();
+        match status {
+            Ok(s) if s.success() => Ok(()),
+            Ok(s) => Err(self.error(format!("the encoder failed ({s}){said}"))),
+            Err(e) => Err(self.error(format!("the encoder was lost ({e})"))),
+        }
+    }
+
+    /// Stops the encoder at once; the unfinished file is the caller's to remove.
+    pub fn abandon(mut self) {
+        self.stop();
+    }
+
+    fn stop(&mut self) {
+        self.stdin = None;
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let _ = self.said();
+    }
+
+    /// The last line the encoder wrote to its standard error, as `: …`, or nothing.
+    fn said(&mut self) -> String {
+        let text = self
+            .stderr
+            .take()
+            .and_then(|h| h.join().ok())
+            .unwrap_or_default();
+        text.lines()
+            .rev()
+            .find(|l| !l.trim().is_empty())
+            .map(|l| format!(": {}", l.trim()))
+            .unwrap_or_default()
+    }
+
+    fn error(&self, message: String) -> Error {
+        Error::Write {
+            path: self.path.clone(),
+            message,
+        }
+    }
+}
+
+impl Drop for EncoderPipe {
+    /// An encoder neither finished nor abandoned (an early return) is stopped, so that
+    /// it does not outlive its writer.
+    fn drop(&mut self) {
+        if self.stdin.is_some() || self.stderr.is_some() {
+            self.stop();
+        }
     }
 }
 
@@ -292,4 +464,94 @@ pub fn read_frame(path: &Path, index: u64) -> Result<Frame> {
             format!("has {k} frames, so there is no frame {index} ([camera] frame)")
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A frame whose colour steps in 8-pixel squares (kept by H.264 within a few
+    /// levels), its shade moving with `k`.
+    fn squares(width: u32, height: u32, k: u32) -> Vec<u8> {
+        let mut bgr = Vec::with_capacity((width * height * 3) as usize);
+        for v in 0..height {
+            for u in 0..width {
+                let cell = (u / 8 + v / 8 + k) % 4;
+                bgr.extend_from_slice(&[(cell * 60) as u8, 128, (255 - cell * 60) as u8]);
+            }
+        }
+        bgr
+    }
+
+    #[test]
+    fn the_encoder_pipe_writes_every_frame_and_pads_an_odd_size() -> Result<()> {
+        let dir = tempfile::tempdir().map_err(|e| Error::Model(e.to_string()))?;
+        for (width, height) in [(64, 48), (63, 47)] {
+            let path = dir.path().join(format!("{width}x{height}.mp4"));
+            let mut pipe = EncoderPipe::create("ffmpeg", &path, 25.0, width, height)?
+                .ok_or_else(|| Error::Model("ffmpeg is not installed".into()))?;
+            for k in 0..10 {
+                pipe.write_bgr(width, height, &squares(width, height, k))?;
+            }
+            assert!(pipe.write_bgr(width + 1, height, &[0; 3]).is_err());
+            pipe.finish()?;
+            let mut source = FrameSource::open(&path)?;
+            let mut k = 0;
+            while let Some(frame) = source.next_frame()? {
+                // The even size 4:2:0 needs; the picture in its top left.
+                assert_eq!(
+                    (frame.width, frame.height),
+                    (width.div_ceil(2) * 2, height.div_ceil(2) * 2)
+                );
+                let want = squares(width, height, k);
+                let (mut worst, mut sum, mut count) = (0i32, 0i32, 0i32);
+                for v in 0..height {
+                    for u in 0..width {
+                        let a = ((v * frame.width + u) * 3) as usize;
+                        let b = ((v * width + u) * 3) as usize;
+                        for c in 0..3 {
+                            let d = i32::from(frame.bgr[a + c]) - i32::from(want[b + c]);
+                            // Away from the squares' edges, which 4:2:0 blurs.
+                            if u % 8 > 1 && u % 8 < 6 && v % 8 > 1 && v % 8 < 6 {
+                                worst = worst.max(d.abs());
+                                sum += d.abs();
+                                count += 1;
+                            }
+                        }
+                    }
+                }
+                // A picture moved or scaled by a pixel would be off by the squares'
+                // steps of 60 levels.
+                let mean = sum as f64 / count as f64;
+                assert!(
+                    worst < 45 && mean < 6.0,
+                    "{width}x{height} frame {k}: off by {worst} at worst, {mean:.1} on average"
+                );
+                k += 1;
+            }
+            assert_eq!(k, 10, "{width}x{height}: every frame");
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn an_encoder_that_is_not_there_or_fails_is_said() -> Result<()> {
+        let dir = tempfile::tempdir().map_err(|e| Error::Model(e.to_string()))?;
+        let path = dir.path().join("out.mp4");
+        assert!(EncoderPipe::create("srs-track-no-such-encoder", &path, 25.0, 8, 8)?.is_none());
+        // `false` takes no frames and exits 1: a write or the finish fails, naming the
+        // file.
+        let mut pipe = EncoderPipe::create("false", &path, 25.0, 64, 48)?
+            .ok_or_else(|| Error::Model("no `false`".into()))?;
+        let written = (0..20).try_for_each(|k| pipe.write_bgr(64, 48, &squares(64, 48, k)));
+        let result = written.and_then(|()| pipe.finish());
+        let error = result
+            .err()
+            .ok_or_else(|| Error::Model("no error".into()))?;
+        assert!(
+            error.to_string().contains("out.mp4") && error.to_string().contains("encoder"),
+            "{error}"
+        );
+        Ok(())
+    }
 }

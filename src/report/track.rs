@@ -21,7 +21,7 @@ use crate::error::Result;
 use crate::model::predict;
 use crate::track::{self, BandStatus, FrameTrack};
 use crate::trial::{Trial, VELOCITY_WINDOW_S};
-use crate::video::{Codec, Frame, FrameSink};
+use crate::video::{Codec, EncoderPipe, Frame, FrameSink};
 
 /// Every file the main job writes (the overlay only with `--overlay`).
 pub const TRACK_FILES: [&str; 12] = [
@@ -1010,7 +1010,7 @@ impl Chart for ContactsChart<'_> {
 /// every band (green: detected, orange: placed by the body fit; filled: touching the
 /// floor) and its number, the centroid's path so far, and the frame's contact count.
 pub struct Overlay {
-    sink: FrameSink,
+    sink: OverlaySink,
     tmp: PathBuf,
     path: PathBuf,
     drawer: Drawer,
@@ -1144,13 +1144,38 @@ impl std::fmt::Debug for Overlay {
     }
 }
 
+/// Where the overlay's frames go: an `ffmpeg` process (x264 at `veryfast`), or,
+/// where there is no `ffmpeg` to run, OpenCV's writer (x264 at its `medium`, or
+/// MPEG-4 part 2).
+enum OverlaySink {
+    Pipe(EncoderPipe),
+    OpenCv(FrameSink),
+}
+
+/// The program [`Overlay`] encodes with.
+const ENCODER: &str = "ffmpeg";
+
 impl Overlay {
     /// Starts `path` (written under a temporary name until [`Overlay::finish`]).
     pub fn create(path: &Path, fps: f64, calibration: &FloorCalibration) -> Result<Overlay> {
+        Overlay::create_with(ENCODER, path, fps, calibration)
+    }
+
+    fn create_with(
+        encoder: &str,
+        path: &Path,
+        fps: f64,
+        calibration: &FloorCalibration,
+    ) -> Result<Overlay> {
         let tmp = temporary_path(path);
         let [w, h] = calibration.image_size;
-        let sink = FrameSink::create(&tmp, Codec::Avc1, fps, w, h)
-            .or_else(|_| FrameSink::create(&tmp, Codec::Mp4v, fps, w, h))?;
+        let sink = match EncoderPipe::create(encoder, &tmp, fps, w, h)? {
+            Some(pipe) => OverlaySink::Pipe(pipe),
+            None => OverlaySink::OpenCv(
+                FrameSink::create(&tmp, Codec::Avc1, fps, w, h)
+                    .or_else(|_| FrameSink::create(&tmp, Codec::Mp4v, fps, w, h))?,
+            ),
+        };
         Ok(Overlay {
             sink,
             tmp,
@@ -1162,18 +1187,33 @@ impl Overlay {
     /// Draws and appends one frame.
     pub fn add(&mut self, frame: &Frame, track: &FrameTrack) -> Result<()> {
         let img = self.drawer.draw(frame, track, &self.path)?;
-        self.sink.write_mat(&img)
+        match &mut self.sink {
+            OverlaySink::Pipe(pipe) => pipe.write_mat(&img),
+            OverlaySink::OpenCv(sink) => sink.write_mat(&img),
+        }
     }
 
     /// Closes the video and gives it its name.
     pub fn finish(self) -> Result<()> {
-        self.sink.finish()?;
+        let closed = match self.sink {
+            OverlaySink::Pipe(pipe) => pipe.finish(),
+            OverlaySink::OpenCv(sink) => sink.finish(),
+        };
+        if let Err(e) = closed {
+            let _ = std::fs::remove_file(&self.tmp);
+            return Err(e);
+        }
         commit_temporary(&self.tmp, &self.path)
     }
 
     /// Closes and removes the unfinished video.
     pub fn abandon(self) {
-        let _ = self.sink.finish();
+        match self.sink {
+            OverlaySink::Pipe(pipe) => pipe.abandon(),
+            OverlaySink::OpenCv(sink) => {
+                let _ = sink.finish();
+            }
+        }
         let _ = std::fs::remove_file(&self.tmp);
     }
 }
