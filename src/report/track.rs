@@ -1011,6 +1011,9 @@ impl Chart for ContactsChart<'_> {
 /// floor) and its number, the centroid's path so far, and the frame's contact count.
 pub struct Overlay {
     sink: OverlaySink,
+    /// Frames appended so far.
+    written: u64,
+    fps: f64,
     tmp: PathBuf,
     path: PathBuf,
     drawer: Drawer,
@@ -1171,12 +1174,11 @@ impl Overlay {
         let [w, h] = calibration.image_size;
         let sink = match EncoderPipe::create(encoder, &tmp, fps, w, h)? {
             Some(pipe) => OverlaySink::Pipe(pipe),
-            None => OverlaySink::OpenCv(
-                FrameSink::create(&tmp, Codec::Avc1, fps, w, h)
-                    .or_else(|_| FrameSink::create(&tmp, Codec::Mp4v, fps, w, h))?,
-            ),
+            None => Overlay::opencv_sink(&tmp, fps, w, h)?,
         };
         Ok(Overlay {
+            written: 0,
+            fps,
             sink,
             tmp,
             path: path.to_path_buf(),
@@ -1187,10 +1189,39 @@ impl Overlay {
     /// Draws and appends one frame.
     pub fn add(&mut self, frame: &Frame, track: &FrameTrack) -> Result<()> {
         let img = self.drawer.draw(frame, track, &self.path)?;
-        match &mut self.sink {
-            OverlaySink::Pipe(pipe) => pipe.write_mat(&img),
+        let written = match &mut self.sink {
+            OverlaySink::Pipe(pipe) => match pipe.write_mat(&img) {
+                // An `ffmpeg` that takes no first frame (one built without libx264,
+                // say): OpenCV's writer instead.
+                Err(_) if self.written == 0 => {
+                    let (w, h) = (frame.width, frame.height);
+                    let fallback = Overlay::opencv_sink(&self.tmp, self.fps, w, h)?;
+                    if let OverlaySink::Pipe(pipe) = std::mem::replace(&mut self.sink, fallback) {
+                        pipe.abandon();
+                    }
+                    match &mut self.sink {
+                        OverlaySink::OpenCv(sink) => sink.write_mat(&img),
+                        OverlaySink::Pipe(pipe) => pipe.write_mat(&img),
+                    }
+                }
+                other => other,
+            },
             OverlaySink::OpenCv(sink) => sink.write_mat(&img),
-        }
+        };
+        self.written += 1;
+        written
+    }
+
+    /// OpenCV's writer: H.264, or MPEG-4 part 2 where it has no H.264 encoder.
+    fn opencv_sink(tmp: &Path, fps: f64, w: u32, h: u32) -> Result<OverlaySink> {
+        FrameSink::create(tmp, Codec::Avc1, fps, w, h)
+            .or_else(|_| FrameSink::create(tmp, Codec::Mp4v, fps, w, h))
+            .map(OverlaySink::OpenCv)
+    }
+
+    /// Whether the frames go through an `ffmpeg` process (else OpenCV's writer).
+    pub fn piped(&self) -> bool {
+        matches!(self.sink, OverlaySink::Pipe(_))
     }
 
     /// Closes the video and gives it its name.
@@ -1232,6 +1263,38 @@ pub fn snapshot_png(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_overlay_whose_encoder_takes_no_frame_is_written_by_opencv() -> Result<()> {
+        let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/helical-rolling");
+        let layout = crate::config::FloorLayout::load(&sample.join("floor.toml"))?;
+        let frame = crate::video::read_frame(&sample.join("video.mp4"), 0)?;
+        let calibration = crate::calibration::calibrate(&frame, &layout)?;
+        let dir = tempfile::tempdir().map_err(|e| crate::error::Error::Model(e.to_string()))?;
+        let lost = FrameTrack {
+            frame: 0,
+            time_s: 0.0,
+            bands: Vec::new(),
+            centroid: None,
+            contacts: None,
+            fit_rms_px: None,
+            tipping: false,
+        };
+        // `ffmpeg` itself, and `false`, which exits at once.
+        for (encoder, piped) in [("ffmpeg", true), ("false", false)] {
+            let path = dir.path().join(format!("{encoder}.mp4"));
+            let mut overlay = Overlay::create_with(encoder, &path, 30.0, &calibration)?;
+            for _ in 0..5 {
+                overlay.add(&frame, &lost)?;
+            }
+            assert_eq!(overlay.piped(), piped, "{encoder}");
+            overlay.finish()?;
+            let source = crate::video::FrameSource::open(&path)?;
+            assert_eq!(source.frame_count(), 5, "{encoder}");
+            assert!(!temporary_path(&path).exists());
+        }
+        Ok(())
+    }
 
     #[test]
     fn uncertainties_read_to_two_significant_figures() {
