@@ -144,6 +144,25 @@ impl FrameSink {
     }
 }
 
+/// What [`EncoderPipe::create`] has its program encode first, to know that it can
+/// (one 64 × 64 frame through libx264, about 0.2 s of `ffmpeg`'s start-up).
+pub const ENCODER_PROBE: [&str; 14] = [
+    "-v",
+    "error",
+    "-nostdin",
+    "-f",
+    "lavfi",
+    "-i",
+    "color=s=64x64:d=0.04",
+    "-c:v",
+    "libx264",
+    "-preset",
+    "veryfast",
+    "-f",
+    "null",
+    "-",
+];
+
 /// Writes BGR frames into an H.264 `.mp4` through an `ffmpeg` child process (frames
 /// on its standard input), with x264's `veryfast` preset at `-crf 23`. OpenCV's
 /// writer offers no preset: its x264 runs at `medium`, which cost the main job with
@@ -163,8 +182,10 @@ pub struct EncoderPipe {
 
 impl EncoderPipe {
     /// Starts `program` (`ffmpeg`) writing `width × height` frames at `fps` into
-    /// `path`; `Ok(None)` where `program` is not there to run (the caller then
-    /// writes another way).
+    /// `path`; `Ok(None)` where it cannot (the caller then writes another way):
+    /// `program` is not there to run, or it fails [`ENCODER_PROBE`] (an `ffmpeg`
+    /// built without libx264 reads a frame or more before it says so, too late to
+    /// write the video another way).
     pub fn create(
         program: &str,
         path: &Path,
@@ -182,6 +203,15 @@ impl EncoderPipe {
             return Err(write_error(format!(
                 "cannot write {width}×{height} frames at {fps} fps"
             )));
+        }
+        let probed = Command::new(program)
+            .args(ENCODER_PROBE)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status();
+        if !probed.is_ok_and(|s| s.success()) {
+            return Ok(None);
         }
         // 4:2:0 needs an even size: an odd last column or row is padded (black).
         let pad = format!("pad={}:{}", width.div_ceil(2) * 2, height.div_ceil(2) * 2);
@@ -205,19 +235,31 @@ impl EncoderPipe {
             .stderr(Stdio::piped())
             .process_group(0)
             .spawn();
-        let mut child = match spawned {
-            Ok(child) => child,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-            Err(e) => return Err(write_error(format!("cannot start {program}: {e}"))),
+        let Ok(mut child) = spawned else {
+            return Ok(None);
         };
         let stdin = child.stdin.take();
-        let stderr = child.stderr.take().map(|mut err| {
-            std::thread::spawn(move || {
-                let mut text = String::new();
-                let _ = std::io::Read::read_to_string(&mut err, &mut text);
-                text
-            })
-        });
+        // Its standard error, read to the end as it comes (it cannot fill and stall).
+        let stderr = match child.stderr.take() {
+            Some(mut err) => {
+                let reader = std::thread::Builder::new()
+                    .name("encoder-stderr".into())
+                    .spawn(move || {
+                        let mut bytes = Vec::new();
+                        let _ = std::io::Read::read_to_end(&mut err, &mut bytes);
+                        String::from_utf8_lossy(&bytes).into_owned()
+                    });
+                match reader {
+                    Ok(handle) => Some(handle),
+                    Err(_) => {
+                        let _ = child.kill();
+                        let _ = child.wait();
+                        return Ok(None);
+                    }
+                }
+            }
+            None => None,
+        };
         Ok(Some(EncoderPipe {
             child,
             stdin,
@@ -229,7 +271,7 @@ impl EncoderPipe {
 
     /// Appends one frame of the video's size (BGR bytes, row-major).
     pub fn write_bgr(&mut self, width: u32, height: u32, bgr: &[u8]) -> Result<()> {
-        if (width, height) != self.size || bgr.len() != (width * height * 3) as usize {
+        if (width, height) != self.size || bgr.len() != width as usize * height as usize * 3 {
             return Err(self.error("frame size differs from the video's".into()));
         }
         let written = match self.stdin.as_mut() {
@@ -283,18 +325,27 @@ impl EncoderPipe {
         let _ = self.said();
     }
 
-    /// The last line the encoder wrote to its standard error, as `: …`, or nothing.
+    /// The last lines the encoder wrote to its standard error (up to three: the
+    /// cause often comes just before the last), as `: …; …`, or nothing.
     fn said(&mut self) -> String {
         let text = self
             .stderr
             .take()
             .and_then(|h| h.join().ok())
             .unwrap_or_default();
-        text.lines()
+        let mut last: Vec<&str> = text
+            .lines()
+            .map(str::trim)
+            .filter(|l| !l.is_empty())
             .rev()
-            .find(|l| !l.trim().is_empty())
-            .map(|l| format!(": {}", l.trim()))
-            .unwrap_or_default()
+            .take(3)
+            .collect();
+        last.reverse();
+        if last.is_empty() {
+            String::new()
+        } else {
+            format!(": {}", last.join("; "))
+        }
     }
 
     fn error(&self, message: String) -> Error {
@@ -467,7 +518,7 @@ pub fn read_frame(path: &Path, index: u64) -> Result<Frame> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// A frame whose colour steps in 8-pixel squares (kept by H.264 within a few
@@ -534,23 +585,57 @@ mod tests {
         Ok(())
     }
 
+    /// An executable shell script `name` in `dir` with `body`.
+    pub(crate) fn script(dir: &Path, name: &str, body: &str) -> std::io::Result<PathBuf> {
+        use std::os::unix::fs::PermissionsExt;
+        let path = dir.join(name);
+        std::fs::write(&path, format!("#!/bin/sh\n{body}\n"))?;
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755))?;
+        Ok(path)
+    }
+
     #[test]
     fn an_encoder_that_is_not_there_or_fails_is_said() -> Result<()> {
         let dir = tempfile::tempdir().map_err(|e| Error::Model(e.to_string()))?;
         let path = dir.path().join("out.mp4");
-        assert!(EncoderPipe::create("srs-track-no-such-encoder", &path, 25.0, 8, 8)?.is_none());
-        // `false` takes no frames and exits 1: a write or the finish fails, naming the
-        // file.
-        let mut pipe = EncoderPipe::create("false", &path, 25.0, 64, 48)?
-            .ok_or_else(|| Error::Model("no `false`".into()))?;
-        let written = (0..20).try_for_each(|k| pipe.write_bgr(64, 48, &squares(64, 48, k)));
+        let io = |e: std::io::Error| Error::Model(e.to_string());
+        // Not there, or failing the probe (as an ffmpeg without libx264 does, after
+        // reading what it is given): no pipe, the caller writes another way.
+        let without_x264 = script(
+            dir.path(),
+            "no-x264",
+            "head -c 3000000 >/dev/null; echo \"Unknown encoder 'libx264'\" >&2; exit 1",
+        )
+        .map_err(io)?;
+        for program in [
+            "srs-track-no-such-encoder",
+            "false",
+            &without_x264.to_string_lossy(),
+        ] {
+            assert!(
+                EncoderPipe::create(program, &path, 25.0, 8, 8)?.is_none(),
+                "{program}"
+            );
+        }
+        // One that passes the probe and stops after 100 kB: a write or the finish
+        // fails, naming the file and in the encoder's words.
+        let full = script(
+            dir.path(),
+            "disk-full",
+            "case \"$*\" in *lavfi*) exit 0;; esac\nhead -c 100000 >/dev/null\necho 'av_interleaved_write_frame(): No space left on device' >&2\necho 'Conversion failed!' >&2\nexit 1",
+        )
+        .map_err(io)?;
+        let mut pipe = EncoderPipe::create(&full.to_string_lossy(), &path, 25.0, 64, 48)?
+            .ok_or_else(|| Error::Model("the probe was not passed".into()))?;
+        let written = (0..40).try_for_each(|k| pipe.write_bgr(64, 48, &squares(64, 48, k)));
         let result = written.and_then(|()| pipe.finish());
         let error = result
             .err()
             .ok_or_else(|| Error::Model("no error".into()))?;
+        let text = error.to_string();
         assert!(
-            error.to_string().contains("out.mp4") && error.to_string().contains("encoder"),
-            "{error}"
+            text.contains("out.mp4") && text.contains("No space left on device"),
+            "{text}"
         );
         Ok(())
     }

@@ -1011,9 +1011,6 @@ impl Chart for ContactsChart<'_> {
 /// floor) and its number, the centroid's path so far, and the frame's contact count.
 pub struct Overlay {
     sink: OverlaySink,
-    /// Frames appended so far.
-    written: u64,
-    fps: f64,
     tmp: PathBuf,
     path: PathBuf,
     drawer: Drawer,
@@ -1177,8 +1174,6 @@ impl Overlay {
             None => Overlay::opencv_sink(&tmp, fps, w, h)?,
         };
         Ok(Overlay {
-            written: 0,
-            fps,
             sink,
             tmp,
             path: path.to_path_buf(),
@@ -1189,27 +1184,10 @@ impl Overlay {
     /// Draws and appends one frame.
     pub fn add(&mut self, frame: &Frame, track: &FrameTrack) -> Result<()> {
         let img = self.drawer.draw(frame, track, &self.path)?;
-        let written = match &mut self.sink {
-            OverlaySink::Pipe(pipe) => match pipe.write_mat(&img) {
-                // An `ffmpeg` that takes no first frame (one built without libx264,
-                // say): OpenCV's writer instead.
-                Err(_) if self.written == 0 => {
-                    let (w, h) = (frame.width, frame.height);
-                    let fallback = Overlay::opencv_sink(&self.tmp, self.fps, w, h)?;
-                    if let OverlaySink::Pipe(pipe) = std::mem::replace(&mut self.sink, fallback) {
-                        pipe.abandon();
-                    }
-                    match &mut self.sink {
-                        OverlaySink::OpenCv(sink) => sink.write_mat(&img),
-                        OverlaySink::Pipe(pipe) => pipe.write_mat(&img),
-                    }
-                }
-                other => other,
-            },
+        match &mut self.sink {
+            OverlaySink::Pipe(pipe) => pipe.write_mat(&img),
             OverlaySink::OpenCv(sink) => sink.write_mat(&img),
-        };
-        self.written += 1;
-        written
+        }
     }
 
     /// OpenCV's writer: H.264, or MPEG-4 part 2 where it has no H.264 encoder.
@@ -1220,7 +1198,8 @@ impl Overlay {
     }
 
     /// Whether the frames go through an `ffmpeg` process (else OpenCV's writer).
-    pub fn piped(&self) -> bool {
+    #[cfg(test)]
+    fn piped(&self) -> bool {
         matches!(self.sink, OverlaySink::Pipe(_))
     }
 
@@ -1265,7 +1244,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn an_overlay_whose_encoder_takes_no_frame_is_written_by_opencv() -> Result<()> {
+    fn an_overlay_without_an_ffmpeg_that_encodes_x264_is_written_by_opencv() -> Result<()> {
         let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/helical-rolling");
         let layout = crate::config::FloorLayout::load(&sample.join("floor.toml"))?;
         let frame = crate::video::read_frame(&sample.join("video.mp4"), 0)?;
@@ -1280,9 +1259,16 @@ mod tests {
             fit_rms_px: None,
             tipping: false,
         };
-        // `ffmpeg` itself, and `false`, which exits at once.
-        for (encoder, piped) in [("ffmpeg", true), ("false", false)] {
-            let path = dir.path().join(format!("{encoder}.mp4"));
+        // `ffmpeg` itself, and one without libx264 (it reads its input, then fails).
+        let without_x264 = crate::video::tests::script(
+            dir.path(),
+            "no-x264",
+            "head -c 3000000 >/dev/null; echo \"Unknown encoder 'libx264'\" >&2; exit 1",
+        )
+        .map_err(|e| crate::error::Error::Model(e.to_string()))?;
+        let without_x264 = without_x264.to_string_lossy().into_owned();
+        for (encoder, piped) in [("ffmpeg", true), (without_x264.as_str(), false)] {
+            let path = dir.path().join(format!("{}.mp4", piped));
             let mut overlay = Overlay::create_with(encoder, &path, 30.0, &calibration)?;
             for _ in 0..5 {
                 overlay.add(&frame, &lost)?;
