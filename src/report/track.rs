@@ -17,7 +17,7 @@ use super::plots::{legend_corner, render, segments, Chart, DrawResult};
 use super::{commit_temporary, temporary_path, write_atomic};
 use crate::calibration::{homography, layout_corners, FloorCalibration};
 use crate::config::{FloorLayout, RobotSpec};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::predict;
 use crate::track::{self, BandStatus, FrameTrack};
 use crate::trial::{Trial, VELOCITY_WINDOW_S};
@@ -1009,27 +1009,12 @@ impl Chart for ContactsChart<'_> {
 /// `overlay.mp4`, written while the frames stream past: the video with the blocks,
 /// every band (green: detected, orange: placed by the body fit; filled: touching the
 /// floor) and its number, the centroid's path so far, and the frame's contact count.
-///
-/// The frames are drawn and written on a thread of the overlay's own, up to
-/// [`OVERLAY_QUEUE`] of them waiting, so that the tracker does not wait for the
-/// encoder: on the sidewinding sample the tracker's thread spent about half the
-/// job's wall time appending frames when it drew and wrote them itself.
 pub struct Overlay {
-    /// Frames on their way to the overlay's thread; `None` once it is closed.
-    frames: Option<std::sync::mpsc::SyncSender<(Frame, FrameTrack)>>,
-    /// The overlay's thread: draws and writes each frame, then closes the video.
-    worker: Option<std::thread::JoinHandle<Result<()>>>,
-    /// Set to have the thread stop at its next frame and abandon the video.
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    #[cfg_attr(not(test), allow(dead_code))]
-    piped: bool,
+    sink: OverlaySink,
     tmp: PathBuf,
     path: PathBuf,
+    drawer: Drawer,
 }
-
-/// Most frames waiting for [`Overlay`]'s thread (each its picture and track, copied:
-/// 2.6 MiB at 1280 × 720).
-pub const OVERLAY_QUEUE: usize = 4;
 
 /// Draws tracks on frames; remembers the centroid's path.
 struct Drawer {
@@ -1167,60 +1152,6 @@ enum OverlaySink {
     OpenCv(FrameSink),
 }
 
-impl OverlaySink {
-    fn write(&mut self, img: &Mat) -> Result<()> {
-        match self {
-            OverlaySink::Pipe(pipe) => pipe.write_mat(img),
-            OverlaySink::OpenCv(sink) => sink.write_mat(img),
-        }
-    }
-
-    fn finish(self) -> Result<()> {
-        match self {
-            OverlaySink::Pipe(pipe) => pipe.finish(),
-            OverlaySink::OpenCv(sink) => sink.finish(),
-        }
-    }
-
-    fn abandon(self) {
-        match self {
-            OverlaySink::Pipe(pipe) => pipe.abandon(),
-            OverlaySink::OpenCv(sink) => {
-                let _ = sink.finish();
-            }
-        }
-    }
-}
-
-/// The overlay's thread: each frame drawn and written, then the video closed (or,
-/// after an error or when told to stop, abandoned).
-fn overlay_thread(
-    mut sink: OverlaySink,
-    mut drawer: Drawer,
-    path: &Path,
-    frames: &std::sync::mpsc::Receiver<(Frame, FrameTrack)>,
-    stop: &std::sync::atomic::AtomicBool,
-) -> Result<()> {
-    use std::sync::atomic::Ordering;
-    for (frame, track) in frames.iter() {
-        if stop.load(Ordering::SeqCst) {
-            break;
-        }
-        let written = drawer
-            .draw(&frame, &track, path)
-            .and_then(|img| sink.write(&img));
-        if let Err(e) = written {
-            sink.abandon();
-            return Err(e);
-        }
-    }
-    if stop.load(Ordering::SeqCst) {
-        sink.abandon();
-        return Ok(());
-    }
-    sink.finish()
-}
-
 /// The program [`Overlay`] encodes with.
 const ENCODER: &str = "ffmpeg";
 
@@ -1242,59 +1173,20 @@ impl Overlay {
             Some(pipe) => OverlaySink::Pipe(pipe),
             None => Overlay::opencv_sink(&tmp, fps, w, h)?,
         };
-        let piped = matches!(sink, OverlaySink::Pipe(_));
-        let drawer = Drawer::new(calibration);
-        let (give, take) = std::sync::mpsc::sync_channel(OVERLAY_QUEUE);
-        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let (told, named) = (std::sync::Arc::clone(&stop), path.to_path_buf());
-        let worker = std::thread::Builder::new()
-            .name("overlay".into())
-            .spawn(move || overlay_thread(sink, drawer, &named, &take, &told))
-            .map_err(|e| {
-                // The sink went with the closure: its encoder is stopped.
-                let _ = std::fs::remove_file(&tmp);
-                Error::Write {
-                    path: path.to_path_buf(),
-                    message: format!("cannot start the overlay's thread: {e}"),
-                }
-            })?;
         Ok(Overlay {
-            frames: Some(give),
-            worker: Some(worker),
-            stop,
-            piped,
+            sink,
             tmp,
             path: path.to_path_buf(),
+            drawer: Drawer::new(calibration),
         })
     }
 
-    /// Hands one frame to the overlay's thread (a copy of its picture), to be drawn
-    /// and appended; the thread's error, if it stopped on one.
+    /// Draws and appends one frame.
     pub fn add(&mut self, frame: &Frame, track: &FrameTrack) -> Result<()> {
-        let sent = match &self.frames {
-            Some(frames) => frames.send((frame.clone(), track.clone())).is_ok(),
-            None => false,
-        };
-        if sent {
-            return Ok(());
-        }
-        self.frames = None;
-        Err(self.join().err().unwrap_or_else(|| Error::Write {
-            path: self.path.clone(),
-            message: "the overlay's writer has stopped".into(),
-        }))
-    }
-
-    /// Waits for the overlay's thread to end; what it ended with.
-    fn join(&mut self) -> Result<()> {
-        match self.worker.take() {
-            Some(worker) => worker.join().unwrap_or_else(|_| {
-                Err(Error::Write {
-                    path: self.path.clone(),
-                    message: "the overlay's writer failed".into(),
-                })
-            }),
-            None => Ok(()),
+        let img = self.drawer.draw(frame, track, &self.path)?;
+        match &mut self.sink {
+            OverlaySink::Pipe(pipe) => pipe.write_mat(&img),
+            OverlaySink::OpenCv(sink) => sink.write_mat(&img),
         }
     }
 
@@ -1308,40 +1200,31 @@ impl Overlay {
     /// Whether the frames go through an `ffmpeg` process (else OpenCV's writer).
     #[cfg(test)]
     fn piped(&self) -> bool {
-        self.piped
+        matches!(self.sink, OverlaySink::Pipe(_))
     }
 
-    /// Writes the frames still waiting, closes the video and gives it its name.
-    pub fn finish(mut self) -> Result<()> {
-        self.frames = None;
-        if let Err(e) = self.join() {
+    /// Closes the video and gives it its name.
+    pub fn finish(self) -> Result<()> {
+        let closed = match self.sink {
+            OverlaySink::Pipe(pipe) => pipe.finish(),
+            OverlaySink::OpenCv(sink) => sink.finish(),
+        };
+        if let Err(e) = closed {
             let _ = std::fs::remove_file(&self.tmp);
             return Err(e);
         }
         commit_temporary(&self.tmp, &self.path)
     }
 
-    /// Stops the overlay's thread at its next frame, and removes the unfinished video.
-    pub fn abandon(mut self) {
-        self.stop_now();
-        let _ = std::fs::remove_file(&self.tmp);
-    }
-
-    fn stop_now(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
-        self.frames = None;
-        let _ = self.join();
-    }
-}
-
-impl Drop for Overlay {
-    /// An overlay neither finished nor abandoned (an early return) stops its thread,
-    /// so that no thread nor encoder outlives it; its file is left to the staging
-    /// folder's removal.
-    fn drop(&mut self) {
-        if self.worker.is_some() {
-            self.stop_now();
+    /// Closes and removes the unfinished video.
+    pub fn abandon(self) {
+        match self.sink {
+            OverlaySink::Pipe(pipe) => pipe.abandon(),
+            OverlaySink::OpenCv(sink) => {
+                let _ = sink.finish();
+            }
         }
+        let _ = std::fs::remove_file(&self.tmp);
     }
 }
 
@@ -1366,7 +1249,7 @@ mod tests {
         let layout = crate::config::FloorLayout::load(&sample.join("floor.toml"))?;
         let frame = crate::video::read_frame(&sample.join("video.mp4"), 0)?;
         let calibration = crate::calibration::calibrate(&frame, &layout)?;
-        let dir = tempfile::tempdir().map_err(|e| Error::Model(e.to_string()))?;
+        let dir = tempfile::tempdir().map_err(|e| crate::error::Error::Model(e.to_string()))?;
         let lost = FrameTrack {
             frame: 0,
             time_s: 0.0,
@@ -1382,7 +1265,7 @@ mod tests {
             "no-x264",
             "head -c 3000000 >/dev/null; echo \"Unknown encoder 'libx264'\" >&2; exit 1",
         )
-        .map_err(|e| Error::Model(e.to_string()))?;
+        .map_err(|e| crate::error::Error::Model(e.to_string()))?;
         let without_x264 = without_x264.to_string_lossy().into_owned();
         for (encoder, piped) in [("ffmpeg", true), (without_x264.as_str(), false)] {
             let path = dir.path().join(format!("{}.mp4", piped));
@@ -1403,23 +1286,37 @@ mod tests {
             "disk-full",
             "case \"$*\" in *lavfi*) exit 0;; esac\nhead -c 5000000 >/dev/null\necho 'No space left on device' >&2\nexit 1",
         )
-        .map_err(|e| Error::Model(e.to_string()))?;
+        .map_err(|e| crate::error::Error::Model(e.to_string()))?;
         let path = dir.path().join("full.mp4");
         let mut overlay = Overlay::create_with(&full.to_string_lossy(), &path, 30.0, &calibration)?;
         let added = (0..20).try_for_each(|_| overlay.add(&frame, &lost));
-        let error = added.and_then(|()| overlay.finish()).err();
-        let error = error.ok_or_else(|| Error::Model("no error".into()))?;
+        let error = match added {
+            Ok(()) => overlay.finish().err(),
+            Err(e) => {
+                overlay.abandon();
+                Some(e)
+            }
+        };
+        let error = error.ok_or_else(|| crate::error::Error::Model("no error".into()))?;
         assert!(
             error.to_string().contains("No space left on device"),
             "{error}"
         );
         assert!(!path.exists() && !temporary_path(&path).exists());
-        // Abandoned half-way: no file either.
+        // Abandoned half-way: no file either, and the encoder stopped.
         let path = dir.path().join("abandoned.mp4");
         let mut overlay = Overlay::create_with("ffmpeg", &path, 30.0, &calibration)?;
         for _ in 0..3 {
             overlay.add(&frame, &lost)?;
         }
+        let started = std::time::Instant::now();
+        while !temporary_path(&path).exists() && started.elapsed().as_secs() < 5 {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        assert!(
+            temporary_path(&path).exists(),
+            "the encoder writes its file"
+        );
         overlay.abandon();
         assert!(!path.exists() && !temporary_path(&path).exists());
         Ok(())
