@@ -144,6 +144,15 @@ impl FrameSink {
     }
 }
 
+/// `path` as FFmpeg's `file:` URL: a relative path whose first part holds a colon
+/// (`run:1/report`) would otherwise be read as a protocol's name ("Protocol not
+/// found").
+fn file_url(path: &Path) -> std::ffi::OsString {
+    let mut url = std::ffi::OsString::from("file:");
+    url.push(path.as_os_str());
+    url
+}
+
 /// What [`EncoderPipe::create`] has its program encode first, to know that it can
 /// (one 64 × 64 frame through libx264, about 0.2 s of `ffmpeg`'s start-up).
 pub const ENCODER_PROBE: [&str; 14] = [
@@ -229,7 +238,7 @@ impl EncoderPipe {
                 "+faststart",
             ])
             .args(["-f", "mp4"])
-            .arg(path)
+            .arg(file_url(path))
             .stdin(Stdio::piped())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -538,7 +547,8 @@ pub(crate) mod tests {
     fn the_encoder_pipe_writes_every_frame_and_pads_an_odd_size() -> Result<()> {
         let dir = tempfile::tempdir().map_err(|e| Error::Model(e.to_string()))?;
         for (width, height) in [(64, 48), (63, 47)] {
-            let path = dir.path().join(format!("{width}x{height}.mp4"));
+            // A colon in the name: a file, not a protocol.
+            let path = dir.path().join(format!("{width}:{height}.mp4"));
             let mut pipe = EncoderPipe::create("ffmpeg", &path, 25.0, width, height)?
                 .ok_or_else(|| Error::Model("ffmpeg is not installed".into()))?;
             for k in 0..10 {

@@ -481,3 +481,33 @@ fn the_model_cache_gives_the_prediction_of_a_fresh_model_run() -> TestResult {
     assert!(fresh["contacts"]["predicted_mode"].is_u64(), "{fresh}");
     Ok(())
 }
+
+/// An output folder given relative to the working folder, its first part holding a
+/// colon (`run:1/report`): the overlay is written there, not taken for a URL of some
+/// protocol `run` by the encoder.
+#[test]
+fn an_overlay_goes_to_a_folder_named_with_a_colon() -> TestResult {
+    let dir = tempfile::tempdir()?;
+    let output = srs_track()
+        .current_dir(dir.path())
+        .arg(sample("video.mp4"))
+        .args([
+            "--calib",
+            &sample("floor.toml"),
+            "--freq",
+            "0.5",
+            "--end",
+            "0.5",
+        ])
+        .args(["--overlay", "--quiet", "--out", "run:1/report"])
+        .output()?;
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let overlay = dir.path().join("run:1/report/overlay.mp4");
+    let source = srs_track::video::FrameSource::open(&overlay)?;
+    assert!(source.frame_count() >= 15, "{}", source.frame_count());
+    Ok(())
+}
