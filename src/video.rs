@@ -174,11 +174,10 @@ pub const ENCODER_PROBE: [&str; 14] = [
 
 /// Writes BGR frames into an H.264 `.mp4` through an `ffmpeg` child process (frames
 /// on its standard input), with x264's `veryfast` preset at `-crf 23`. OpenCV's
-/// writer offers no preset: its x264 runs at `medium`, which cost the main job with
-/// `--overlay` on the sidewinding sample about 28 ms of CPU per 720p frame (an
-/// `ffmpeg -c:v libx264` of the clip alone: 5.1 s of CPU for its 180 frames at
-/// `medium`, 2.1 s at `veryfast`; at the same CRF `veryfast`'s file is a third
-/// smaller, its picture a little softer: an overlay is for looking at). The encoder
+/// writer offers no preset: its x264 runs at `medium` (`ffmpeg -c:v libx264 -crf 23`
+/// on the sidewinding sample alone: 5.1 s of CPU for its 180 720p frames, about
+/// 28 ms a frame, at `medium`; 2.1 s at `veryfast`, whose file is a third smaller at
+/// the same CRF, its picture a little softer: an overlay is for looking at). The encoder
 /// runs in a process group of its own, so a Ctrl-C at the terminal reaches only this
 /// process, which then stops it ([`EncoderPipe::abandon`]).
 pub struct EncoderPipe {
@@ -301,13 +300,11 @@ impl EncoderPipe {
         if mat.typ() != CV_8UC3 {
             return Err(self.error("image type differs from the video's".into()));
         }
-        let (width, height) = (mat.cols() as u32, mat.rows() as u32);
-        let bytes = if mat.is_continuous() {
-            mat.data_bytes().map_err(|e| self.error(e.to_string()))?
-        } else {
+        if !mat.is_continuous() {
             return Err(self.error("image rows are not contiguous".into()));
-        };
-        self.write_bgr(width, height, bytes)
+        }
+        let bytes = mat.data_bytes().map_err(|e| self.error(e.to_string()))?;
+        self.write_bgr(mat.cols() as u32, mat.rows() as u32, bytes)
     }
 
     /// Flushes and closes the file: the encoder's end of input, then its exit.

@@ -1152,6 +1152,38 @@ enum OverlaySink {
     OpenCv(FrameSink),
 }
 
+impl OverlaySink {
+    /// OpenCV's writer: H.264, or MPEG-4 part 2 where it has no H.264 encoder.
+    fn opencv(tmp: &Path, fps: f64, w: u32, h: u32) -> Result<OverlaySink> {
+        FrameSink::create(tmp, Codec::Avc1, fps, w, h)
+            .or_else(|_| FrameSink::create(tmp, Codec::Mp4v, fps, w, h))
+            .map(OverlaySink::OpenCv)
+    }
+
+    fn write(&mut self, img: &Mat) -> Result<()> {
+        match self {
+            OverlaySink::Pipe(pipe) => pipe.write_mat(img),
+            OverlaySink::OpenCv(sink) => sink.write_mat(img),
+        }
+    }
+
+    fn finish(self) -> Result<()> {
+        match self {
+            OverlaySink::Pipe(pipe) => pipe.finish(),
+            OverlaySink::OpenCv(sink) => sink.finish(),
+        }
+    }
+
+    fn abandon(self) {
+        match self {
+            OverlaySink::Pipe(pipe) => pipe.abandon(),
+            OverlaySink::OpenCv(sink) => {
+                let _ = sink.finish();
+            }
+        }
+    }
+}
+
 /// The program [`Overlay`] encodes with.
 const ENCODER: &str = "ffmpeg";
 
@@ -1171,7 +1203,7 @@ impl Overlay {
         let [w, h] = calibration.image_size;
         let sink = match EncoderPipe::create(encoder, &tmp, fps, w, h)? {
             Some(pipe) => OverlaySink::Pipe(pipe),
-            None => Overlay::opencv_sink(&tmp, fps, w, h)?,
+            None => OverlaySink::opencv(&tmp, fps, w, h)?,
         };
         Ok(Overlay {
             sink,
@@ -1184,17 +1216,7 @@ impl Overlay {
     /// Draws and appends one frame.
     pub fn add(&mut self, frame: &Frame, track: &FrameTrack) -> Result<()> {
         let img = self.drawer.draw(frame, track, &self.path)?;
-        match &mut self.sink {
-            OverlaySink::Pipe(pipe) => pipe.write_mat(&img),
-            OverlaySink::OpenCv(sink) => sink.write_mat(&img),
-        }
-    }
-
-    /// OpenCV's writer: H.264, or MPEG-4 part 2 where it has no H.264 encoder.
-    fn opencv_sink(tmp: &Path, fps: f64, w: u32, h: u32) -> Result<OverlaySink> {
-        FrameSink::create(tmp, Codec::Avc1, fps, w, h)
-            .or_else(|_| FrameSink::create(tmp, Codec::Mp4v, fps, w, h))
-            .map(OverlaySink::OpenCv)
+        self.sink.write(&img)
     }
 
     /// Whether the frames go through an `ffmpeg` process (else OpenCV's writer).
@@ -1205,11 +1227,7 @@ impl Overlay {
 
     /// Closes the video and gives it its name.
     pub fn finish(self) -> Result<()> {
-        let closed = match self.sink {
-            OverlaySink::Pipe(pipe) => pipe.finish(),
-            OverlaySink::OpenCv(sink) => sink.finish(),
-        };
-        if let Err(e) = closed {
+        if let Err(e) = self.sink.finish() {
             let _ = std::fs::remove_file(&self.tmp);
             return Err(e);
         }
@@ -1218,12 +1236,7 @@ impl Overlay {
 
     /// Closes and removes the unfinished video.
     pub fn abandon(self) {
-        match self.sink {
-            OverlaySink::Pipe(pipe) => pipe.abandon(),
-            OverlaySink::OpenCv(sink) => {
-                let _ = sink.finish();
-            }
-        }
+        self.sink.abandon();
         let _ = std::fs::remove_file(&self.tmp);
     }
 }
