@@ -284,7 +284,9 @@ fn a_manifest_without_its_columns_is_refused() -> TestResult {
 fn a_stopped_batch_stops_its_trials_and_leaves_no_torn_report() -> TestResult {
     let dir = tempfile::tempdir()?;
     let (mut child, out) = six_trials_running(dir.path(), std::process::Stdio::piped())?;
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // Stop it once it runs a trial, not after a fixed time: on a loaded machine the
+    // batch may not have set up its handler yet (a TERM then ends it by default).
+    wait_for_a_trial(&out, child.id());
     std::process::Command::new("kill")
         .args(["-s", "TERM", &child.id().to_string()])
         .status()?;
@@ -293,7 +295,7 @@ fn a_stopped_batch_stops_its_trials_and_leaves_no_torn_report() -> TestResult {
     if let Some(mut pipe) = child.stderr.take() {
         std::io::Read::read_to_string(&mut pipe, &mut stderr)?;
     }
-    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert_eq!(status.code(), Some(130), "{status} {stderr}");
     assert!(stderr.contains("error: interrupted"), "{stderr}");
     // No tables for a stopped batch; each trial folder is whole or absent, and the
     // stopped trials removed their staging folders.
@@ -308,6 +310,24 @@ fn a_stopped_batch_stops_its_trials_and_leaves_no_torn_report() -> TestResult {
         assert!(summary.is_file(), "{name} is not a whole report");
     }
     Ok(())
+}
+
+/// Waits (up to a minute) until a process other than `batch` names `out` on its
+/// command line: a trial the batch started, so the batch is past its set-up. Off
+/// Linux, a fixed wait.
+fn wait_for_a_trial(out: &Path, batch: u32) {
+    let needle = out.to_string_lossy().into_owned();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while std::time::Instant::now() < deadline {
+        if !cfg!(target_os = "linux") {
+            std::thread::sleep(std::time::Duration::from_millis(1500));
+            return;
+        }
+        if processes_naming(&needle).iter().any(|&pid| pid != batch) {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
 }
 
 /// Processes whose command line mentions `needle`.
