@@ -648,6 +648,7 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
     // everything is staged beside it and swapped in whole (old report or none).
     let report_dir = report::ReportDir::begin(&out, &report::track::TRACK_FILES)?;
     let staging = report_dir.staging().to_path_buf();
+    let names = report_dir.public_names();
     // The gait model runs beside the tracking (or comes from --model-cache).
     let geometry = robot.geometry();
     let cache = args.model_cache.clone();
@@ -707,7 +708,7 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
             if let Some(o) = overlay {
                 o.abandon();
             }
-            return Err(e.naming_files(calib, args.robot.as_deref()));
+            return Err(names.error(e.naming_files(calib, args.robot.as_deref())));
         }
     };
     for w in &mut trial.warnings {
@@ -744,10 +745,12 @@ fn run_main(video: &Path, args: MainArgs) -> Result<(), Error> {
         trial: trial_info.as_ref(),
     };
     let summary = report::track::summary(&trial, &context, args.fps.is_some());
-    let written = report::track::write(&staging, &trial, &context, &summary)
-        .and_then(|()| overlay.map_or(Ok(()), |o| o.finish()))
+    // The overlay first: its encoder has been filling the disk all along.
+    let written = overlay
+        .map_or(Ok(()), |o| o.finish())
+        .and_then(|()| report::track::write(&staging, &trial, &context, &summary))
         .and_then(|()| report_dir.commit());
-    written?;
+    written.map_err(|e| names.error(e))?;
     for w in &summary.warnings {
         eprintln!("warning: {w}");
     }
@@ -834,8 +837,10 @@ fn run_model(args: ModelArgs) -> Result<(), Error> {
     });
     bar.finish_and_clear();
     let result = result?;
-    report::model::write(&result, &robot, &source, report_dir.staging())?;
-    report_dir.commit()?;
+    let names = report_dir.public_names();
+    report::model::write(&result, &robot, &source, report_dir.staging())
+        .and_then(|()| report_dir.commit())
+        .map_err(|e| names.error(e))?;
     print!("{}", report::model::stdout_table(&result));
     println!("wrote {}", out.display());
     Ok(())
@@ -862,14 +867,16 @@ fn run_calibrate(input: &Path, calib: &Path, out: Option<PathBuf>) -> Result<(),
     for w in &mut calibration.warnings {
         *w = srs_track::error::naming_files(w, calib, None);
     }
+    let names = report_dir.public_names();
     report::calibration::write(
         &calibration,
         &layout,
         &frame,
         &input.display().to_string(),
         report_dir.staging(),
-    )?;
-    report_dir.commit()?;
+    )
+    .and_then(|()| report_dir.commit())
+    .map_err(|e| names.error(e))?;
     println!(
         "{} blocks ({} corners), reprojection RMS {:.3} px{}",
         calibration.blocks,
@@ -988,8 +995,10 @@ fn run_synth(args: SynthArgs) -> Result<(), Error> {
         },
     );
     bar.finish_and_clear();
-    let truth = truth?;
-    report_dir.commit()?;
+    let names = report_dir.public_names();
+    let truth = truth
+        .and_then(|t| report_dir.commit().map(|()| t))
+        .map_err(|e| names.error(e))?;
     println!(
         "{} at {} Hz: {} frames, true vx {:.2} vy {:.2} {u}/s (speed {:.2} {u}/s over {} cycles), contact mode {}",
         truth.gait,

@@ -79,11 +79,10 @@ impl FrameSink {
             path: path.to_path_buf(),
             message,
         };
-        let name = path
-            .to_str()
-            .ok_or_else(|| write_error("the path is not valid UTF-8".into()))?;
+        let name =
+            opencv_name(path).ok_or_else(|| write_error("the path is not valid UTF-8".into()))?;
         let size = Size::new(width as i32, height as i32);
-        let writer = videoio::VideoWriter::new(name, codec.fourcc()?, fps, size, true)
+        let writer = videoio::VideoWriter::new(&name, codec.fourcc()?, fps, size, true)
             .map_err(|e| write_error(e.to_string()))?;
         if !writer.is_opened().map_err(|e| write_error(e.to_string()))? {
             return Err(write_error(format!(
@@ -142,6 +141,19 @@ impl FrameSink {
             message: e.to_string(),
         })
     }
+}
+
+/// `path` as OpenCV hands it to FFmpeg: a relative path starts `./`, so that a first
+/// part holding a colon (`run:1/video.mp4`) is not read as a protocol's name (OpenCV
+/// takes no `file:` URL: it looks at the name for an image sequence). `None` where
+/// the path is not UTF-8.
+fn opencv_name(path: &Path) -> Option<String> {
+    let name = path.to_str()?;
+    Some(if path.is_relative() {
+        format!("./{name}")
+    } else {
+        name.to_owned()
+    })
 }
 
 /// `path` as FFmpeg's `file:` URL: a relative path whose first part holds a colon
@@ -313,7 +325,11 @@ impl EncoderPipe {
         let status = self.child.wait();
         let said = self.said();
         match status {
-            Ok(s) if s.success() => Ok(()),
+            // At `-v error` it writes nothing on a good run. FFmpeg 5.1 exits 0 when
+            // it cannot write the file's end ("Error writing trailer of …: No space
+            // left on device"): its words, not its status, say the file is torn.
+            Ok(s) if s.success() && said.is_empty() => Ok(()),
+            Ok(s) if s.success() => Err(self.error(format!("the encoder reported an error{said}"))),
             Ok(s) => Err(self.error(format!("the encoder failed ({s}){said}"))),
             Err(e) => Err(self.error(format!("the encoder was lost ({e})"))),
         }
@@ -342,7 +358,8 @@ impl EncoderPipe {
         let mut last: Vec<&str> = text
             .lines()
             .map(str::trim)
-            .filter(|l| !l.is_empty())
+            // FFmpeg's "Last message repeated N times" says nothing of the cause.
+            .filter(|l| !l.is_empty() && !l.starts_with("Last message repeated"))
             .rev()
             .take(3)
             .collect();
@@ -397,10 +414,9 @@ impl FrameSource {
                 "is empty (0 bytes); was the recording copied whole?".into(),
             ));
         }
-        let name = path
-            .to_str()
-            .ok_or_else(|| video_error("the path is not valid UTF-8".into()))?;
-        let capture = videoio::VideoCapture::from_file(name, videoio::CAP_FFMPEG)
+        let name =
+            opencv_name(path).ok_or_else(|| video_error("the path is not valid UTF-8".into()))?;
+        let capture = videoio::VideoCapture::from_file(&name, videoio::CAP_FFMPEG)
             .map_err(|e| video_error(e.to_string()))?;
         if !capture
             .is_opened()

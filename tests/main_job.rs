@@ -485,20 +485,20 @@ fn the_model_cache_gives_the_prediction_of_a_fresh_model_run() -> TestResult {
 /// An output folder given relative to the working folder, its first part holding a
 /// colon (`run:1/report`): the overlay is written there, not taken for a URL of some
 /// protocol `run` by the encoder.
+/// A relative path whose first part holds a colon (`run:1/report`) is a file, not a
+/// protocol FFmpeg should look for ("Protocol not found"), read or written, by OpenCV
+/// or by the overlay's encoder.
 #[test]
-fn an_overlay_goes_to_a_folder_named_with_a_colon() -> TestResult {
+fn paths_whose_first_part_holds_a_colon_are_files() -> TestResult {
     let dir = tempfile::tempdir()?;
+    std::fs::create_dir(dir.path().join("in:1"))?;
+    for name in ["video.mp4", "floor.toml"] {
+        std::fs::copy(sample(name), dir.path().join("in:1").join(name))?;
+    }
     let output = srs_track()
         .current_dir(dir.path())
-        .arg(sample("video.mp4"))
-        .args([
-            "--calib",
-            &sample("floor.toml"),
-            "--freq",
-            "0.5",
-            "--end",
-            "0.5",
-        ])
+        .args(["in:1/video.mp4", "--calib", "in:1/floor.toml"])
+        .args(["--freq", "0.5", "--end", "0.5"])
         .args(["--overlay", "--quiet", "--out", "run:1/report"])
         .output()?;
     assert!(
@@ -509,5 +509,91 @@ fn an_overlay_goes_to_a_folder_named_with_a_colon() -> TestResult {
     let overlay = dir.path().join("run:1/report/overlay.mp4");
     let source = srs_track::video::FrameSource::open(&overlay)?;
     assert!(source.frame_count() >= 15, "{}", source.frame_count());
+    // synth's video, through OpenCV's writer.
+    let output = srs_track()
+        .current_dir(dir.path())
+        .args(["synth", "--gait", "sidewinding", "--duration", "1.1"])
+        .args(["--width", "320", "--height", "180", "--quiet"])
+        .args(["--out", "run:2/synth"])
+        .output()?;
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let video = dir.path().join("run:2/synth/video.mp4");
+    assert!(srs_track::video::FrameSource::open(&video)?.frame_count() >= 30);
+    Ok(())
+}
+
+/// A small tmpfs mounted on a fresh folder, unmounted on drop; `None` where this
+/// process may not mount (not root, no capability, not Linux).
+struct SmallDisk {
+    dir: tempfile::TempDir,
+}
+
+impl SmallDisk {
+    fn mount(size: &str) -> std::io::Result<Option<SmallDisk>> {
+        let dir = tempfile::tempdir()?;
+        let mounted = StdCommand::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir.path())
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        Ok(mounted.then_some(SmallDisk { dir }))
+    }
+
+    fn path(&self) -> &Path {
+        self.dir.path()
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = StdCommand::new("umount").arg(self.dir.path()).status();
+    }
+}
+
+#[test]
+#[allow(clippy::print_stderr)] // says when it cannot run (with --nocapture)
+fn a_full_disk_names_the_report_file_and_leaves_nothing() -> TestResult {
+    // Room for a few of the report's files; then for less than a second of overlay,
+    // the first file finished.
+    for (overlay, size) in [(false, "64k"), (true, "16k")] {
+        let Some(disk) = SmallDisk::mount(size)? else {
+            eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+            return Ok(());
+        };
+        let out = disk.path().join("report");
+        let mut cmd = srs_track();
+        cmd.arg(sample("video.mp4"))
+            .args(["--calib", &sample("floor.toml"), "--freq", "0.5"])
+            .args(["--end", "1", "--quiet", "--out"])
+            .arg(&out);
+        if overlay {
+            cmd.arg("--overlay");
+        }
+        let (code, stderr) = failure(&mut cmd);
+        assert_one_error_line(&stderr);
+        assert_eq!(code, 2, "{stderr}");
+        // The file asked for, as the report folder names it: not the staging folder
+        // or a temporary name, which the user never sees.
+        let named = format!("cannot write {}/", out.display());
+        assert!(stderr.starts_with(&format!("error: {named}")), "{stderr}");
+        if overlay {
+            assert!(
+                stderr.starts_with(&format!("error: {named}overlay.mp4: ")),
+                "{stderr}"
+            );
+        }
+        assert!(stderr.contains("No space left on device"), "{stderr}");
+        assert!(!stderr.contains(".tmp-"), "{stderr}");
+        assert!(
+            listing(disk.path()).is_empty(),
+            "{:?}",
+            listing(disk.path())
+        );
+    }
     Ok(())
 }

@@ -173,6 +173,15 @@ impl ReportDir {
         &self.staging
     }
 
+    /// The names its staged files will have once committed, for errors: see
+    /// [`PublicNames`].
+    pub fn public_names(&self) -> PublicNames {
+        PublicNames {
+            staging: self.staging.clone(),
+            dir: self.dir.clone(),
+        }
+    }
+
     /// Puts the staged report in place of the old one, in one rename.
     pub fn commit(mut self) -> Result<()> {
         crate::interrupt::check()?;
@@ -229,6 +238,63 @@ impl ReportDir {
             }
         }
         Ok(())
+    }
+}
+
+/// Maps a [`ReportDir`]'s staging folder to its report folder, so that an error
+/// names the file the user asked for (`report/tracks.csv`), not the hidden folder
+/// or temporary name it was being written under (`.report.tmp-PID/.tmp-PID-overlay.mp4`),
+/// which is gone by the time the error is read.
+#[derive(Debug, Clone)]
+pub struct PublicNames {
+    staging: PathBuf,
+    dir: PathBuf,
+}
+
+impl PublicNames {
+    /// `path` as the report folder will name it: a path in the staging folder moves
+    /// into the report folder, less this process's temporary-name prefix
+    /// ([`temporary_path`]); any other path is returned as it is.
+    pub fn path(&self, path: &Path) -> PathBuf {
+        let Ok(inside) = path.strip_prefix(&self.staging) else {
+            return path.to_path_buf();
+        };
+        if inside.as_os_str().is_empty() {
+            return self.dir.clone();
+        }
+        let mut public = self.dir.join(inside);
+        let prefix = format!(".tmp-{}-", std::process::id());
+        let name = public
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.strip_prefix(&prefix))
+            .map(str::to_owned);
+        if let Some(name) = name {
+            public.set_file_name(name);
+        }
+        public
+    }
+
+    /// `e` with a [`Error::Write`]'s path, and that path where its message quotes
+    /// it (an encoder's own words, say), as the report folder names it.
+    pub fn error(&self, e: Error) -> Error {
+        match e {
+            Error::Write { path, message } => {
+                let public = self.path(&path);
+                if public == path {
+                    return Error::Write { path, message };
+                }
+                let (staged, shown) = (path.display().to_string(), public.display().to_string());
+                let message = message
+                    .replace(&format!("file:{staged}"), &shown)
+                    .replace(&staged, &shown);
+                Error::Write {
+                    path: public,
+                    message,
+                }
+            }
+            other => other,
+        }
     }
 }
 
@@ -391,6 +457,48 @@ mod tests {
             "old"
         );
         assert_eq!(names(root.path()), vec!["trial"]);
+        Ok(())
+    }
+
+    #[test]
+    fn errors_name_the_report_folder_not_its_staging() -> Result<()> {
+        let root = tempfile::tempdir().map_err(io)?;
+        let dir = root.path().join("trial");
+        let report = ReportDir::begin(&dir, &["a.csv", "overlay.mp4"])?;
+        let names = report.public_names();
+        let staged = report.staging().join("a.csv");
+        match names.error(write_error(&staged, "disk full")) {
+            Error::Write { path, message } => {
+                assert_eq!(path, dir.join("a.csv"));
+                assert_eq!(message, "disk full");
+            }
+            other => panic!("{other:?}"),
+        }
+        // A temporary name loses its prefix, in the path and where the message quotes it.
+        let tmp = temporary_path(&report.staging().join("overlay.mp4"));
+        let said = format!("Error closing file file:{}: No space left", tmp.display());
+        let shown = names.error(write_error(&tmp, said)).to_string();
+        let public = dir.join("overlay.mp4").display().to_string();
+        assert_eq!(
+            shown,
+            format!("cannot write {public}: Error closing file {public}: No space left; choose another --out folder")
+        );
+        assert!(!shown.contains(".tmp-"), "{shown}");
+        // The staging folder itself is the report folder; paths elsewhere and other
+        // errors are left as they are.
+        match names.error(write_error(report.staging(), "x")) {
+            Error::Write { path, .. } => assert_eq!(path, dir),
+            other => panic!("{other:?}"),
+        }
+        let elsewhere = root.path().join("b.csv");
+        match names.error(write_error(&elsewhere, "x")) {
+            Error::Write { path, .. } => assert_eq!(path, elsewhere),
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            names.error(Error::Interrupted),
+            Error::Interrupted
+        ));
         Ok(())
     }
 

@@ -17,7 +17,7 @@ use super::plots::{legend_corner, render, segments, Chart, DrawResult};
 use super::{commit_temporary, temporary_path, write_atomic};
 use crate::calibration::{homography, layout_corners, FloorCalibration};
 use crate::config::{FloorLayout, RobotSpec};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::model::predict;
 use crate::track::{self, BandStatus, FrameTrack};
 use crate::trial::{Trial, VELOCITY_WINDOW_S};
@@ -1014,6 +1014,7 @@ pub struct Overlay {
     tmp: PathBuf,
     path: PathBuf,
     drawer: Drawer,
+    frames: u64,
 }
 
 /// Draws tracks on frames; remembers the centroid's path.
@@ -1210,13 +1211,16 @@ impl Overlay {
             tmp,
             path: path.to_path_buf(),
             drawer: Drawer::new(calibration),
+            frames: 0,
         })
     }
 
     /// Draws and appends one frame.
     pub fn add(&mut self, frame: &Frame, track: &FrameTrack) -> Result<()> {
         let img = self.drawer.draw(frame, track, &self.path)?;
-        self.sink.write(&img)
+        self.sink.write(&img)?;
+        self.frames += 1;
+        Ok(())
     }
 
     /// Whether the frames go through an `ffmpeg` process (else OpenCV's writer).
@@ -1225,9 +1229,28 @@ impl Overlay {
         matches!(self.sink, OverlaySink::Pipe(_))
     }
 
-    /// Closes the video and gives it its name.
+    /// Closes the video, reads it back (it must open and hold every frame added:
+    /// neither encoder can be trusted to report a file it could not write whole),
+    /// and gives it its name.
     pub fn finish(self) -> Result<()> {
-        if let Err(e) = self.sink.finish() {
+        let checked = self.sink.finish().and_then(|()| {
+            let held = crate::video::FrameSource::open(&self.tmp)
+                .map(|video| video.frame_count())
+                .map_err(|e| e.to_string());
+            match held {
+                Ok(n) if n == self.frames => Ok(()),
+                Ok(n) => Err(format!(
+                    "the video written holds {n} of its {} frames",
+                    self.frames
+                )),
+                Err(e) => Err(format!("the video written cannot be read back ({e})")),
+            }
+            .map_err(|message| Error::Write {
+                path: self.tmp.clone(),
+                message,
+            })
+        });
+        if let Err(e) = checked {
             let _ = std::fs::remove_file(&self.tmp);
             return Err(e);
         }
@@ -1256,13 +1279,13 @@ pub fn snapshot_png(
 mod tests {
     use super::*;
 
-    #[test]
-    fn an_overlay_is_written_whole_or_not_at_all_whatever_its_encoder() -> Result<()> {
+    /// The helical-rolling sample's first frame, its calibration, and a track with
+    /// no body found (the overlay draws the blocks and the frame's status).
+    fn overlay_inputs() -> Result<(Frame, FloorCalibration, FrameTrack)> {
         let sample = Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/helical-rolling");
         let layout = crate::config::FloorLayout::load(&sample.join("floor.toml"))?;
         let frame = crate::video::read_frame(&sample.join("video.mp4"), 0)?;
         let calibration = crate::calibration::calibrate(&frame, &layout)?;
-        let dir = tempfile::tempdir().map_err(|e| crate::error::Error::Model(e.to_string()))?;
         let lost = FrameTrack {
             frame: 0,
             time_s: 0.0,
@@ -1272,6 +1295,13 @@ mod tests {
             fit_rms_px: None,
             tipping: false,
         };
+        Ok((frame, calibration, lost))
+    }
+
+    #[test]
+    fn an_overlay_is_written_whole_or_not_at_all_whatever_its_encoder() -> Result<()> {
+        let (frame, calibration, lost) = overlay_inputs()?;
+        let dir = tempfile::tempdir().map_err(|e| crate::error::Error::Model(e.to_string()))?;
         // `ffmpeg` itself, and one without libx264 (it reads its input, then fails).
         let without_x264 = crate::video::tests::script(
             dir.path(),
@@ -1332,6 +1362,58 @@ mod tests {
         );
         overlay.abandon();
         assert!(!path.exists() && !temporary_path(&path).exists());
+        Ok(())
+    }
+
+    /// Encoders that exit 0 on a file they did not write whole (FFmpeg 5.1 does, when
+    /// the disk fills as it writes the file's end): the overlay reads its file back.
+    #[test]
+    fn an_overlay_its_encoder_did_not_write_whole_is_refused() -> Result<()> {
+        let (frame, calibration, lost) = overlay_inputs()?;
+        let dir = tempfile::tempdir().map_err(|e| crate::error::Error::Model(e.to_string()))?;
+        let video = Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/helical-rolling/video.mp4");
+        // Each passes the probe, reads every frame, then writes its file quietly.
+        let head = "case \"$*\" in *lavfi*) exit 0;; esac\nfor a; do out=${a#file:}; done\ncat >/dev/null\n";
+        let cases = [
+            (
+                "torn",
+                format!("head -c 20000 '{}' > \"$out\"", video.display()),
+                "cannot be read back",
+            ),
+            (
+                "short",
+                format!(
+                    "ffmpeg -v error -y -i '{}' -frames:v 3 -c copy -f mp4 \"$out\"",
+                    video.display()
+                ),
+                "holds 3 of its 5 frames",
+            ),
+            (
+                "trailer",
+                format!(
+                    "ffmpeg -v error -y -i '{}' -frames:v 5 -c copy -f mp4 \"$out\"\necho \"Error writing trailer of file:$out: No space left on device\" >&2",
+                    video.display()
+                ),
+                "the encoder reported an error: Error writing trailer",
+            ),
+        ];
+        for (name, body, said) in cases {
+            let encoder = crate::video::tests::script(dir.path(), name, &format!("{head}{body}"))
+                .map_err(|e| crate::error::Error::Model(e.to_string()))?;
+            let path = dir.path().join(format!("{name}.mp4"));
+            let mut overlay =
+                Overlay::create_with(&encoder.to_string_lossy(), &path, 30.0, &calibration)?;
+            assert!(overlay.piped(), "{name}");
+            for _ in 0..5 {
+                overlay.add(&frame, &lost)?;
+            }
+            let error = overlay.finish().err().map(|e| e.to_string());
+            assert!(
+                error.as_deref().is_some_and(|e| e.contains(said)),
+                "{name}: {error:?}"
+            );
+            assert!(!path.exists() && !temporary_path(&path).exists(), "{name}");
+        }
         Ok(())
     }
 
