@@ -64,6 +64,7 @@ pub struct FrameSink {
     path: PathBuf,
     size: (u32, u32),
     mat: Mat,
+    frames: u64,
 }
 
 impl FrameSink {
@@ -97,6 +98,7 @@ impl FrameSink {
             path: path.to_path_buf(),
             size: (width, height),
             mat,
+            frames: 0,
         })
     }
 
@@ -117,7 +119,9 @@ impl FrameSink {
             .copy_from_slice(&frame.bgr);
         self.writer
             .write(&self.mat)
-            .map_err(|e| write_error(e.to_string()))
+            .map_err(|e| write_error(e.to_string()))?;
+        self.frames += 1;
+        Ok(())
     }
 
     /// Appends one OpenCV BGR image of the video's size.
@@ -131,15 +135,44 @@ impl FrameSink {
         self.writer.write(mat).map_err(|e| Error::Write {
             path: self.path.clone(),
             message: e.to_string(),
-        })
+        })?;
+        self.frames += 1;
+        Ok(())
     }
 
-    /// Flushes and closes the file.
+    /// Flushes and closes the file, then reads it back ([`check_written`]: OpenCV's
+    /// writer reports no failed write, a full disk included).
     pub fn finish(mut self) -> Result<()> {
         self.writer.release().map_err(|e| Error::Write {
             path: self.path.clone(),
             message: e.to_string(),
-        })
+        })?;
+        check_written(&self.path, self.frames)
+    }
+}
+
+/// Reads back a video just written with `frames` frames: it must open, and hold
+/// them all, as an MP4's index counts them (other containers give OpenCV only a
+/// duration, whose frame count may be one off). Neither OpenCV's writer nor FFmpeg
+/// 5.1 (which exits 0 when it cannot write the file's end) can be trusted to report
+/// a file it did not write whole.
+pub fn check_written(path: &Path, frames: u64) -> Result<()> {
+    let error = |message: String| Error::Write {
+        path: path.to_path_buf(),
+        message,
+    };
+    let held = FrameSource::open(path)
+        .map_err(|_| error("the video written does not open as one (is the disk full?)".into()))?
+        .frame_count();
+    let mp4 = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mp4"));
+    if held == frames || (!mp4 && held.abs_diff(frames) <= 1 && held > 0) {
+        Ok(())
+    } else {
+        Err(error(format!(
+            "the video written holds {held} of its {frames} frames (is the disk full?)"
+        )))
     }
 }
 
@@ -198,6 +231,7 @@ pub struct EncoderPipe {
     stderr: Option<std::thread::JoinHandle<String>>,
     path: PathBuf,
     size: (u32, u32),
+    frames: u64,
 }
 
 impl EncoderPipe {
@@ -286,6 +320,7 @@ impl EncoderPipe {
             stderr,
             path: path.to_path_buf(),
             size: (width, height),
+            frames: 0,
         }))
     }
 
@@ -304,7 +339,9 @@ impl EncoderPipe {
             let _ = self.child.wait();
             let said = self.said();
             self.error(format!("the encoder stopped ({e}){said}"))
-        })
+        })?;
+        self.frames += 1;
+        Ok(())
     }
 
     /// Appends one OpenCV BGR image of the video's size.
@@ -328,7 +365,7 @@ impl EncoderPipe {
             // At `-v error` it writes nothing on a good run. FFmpeg 5.1 exits 0 when
             // it cannot write the file's end ("Error writing trailer of …: No space
             // left on device"): its words, not its status, say the file is torn.
-            Ok(s) if s.success() && said.is_empty() => Ok(()),
+            Ok(s) if s.success() && said.is_empty() => check_written(&self.path, self.frames),
             Ok(s) if s.success() => Err(self.error(format!("the encoder reported an error{said}"))),
             Ok(s) => Err(self.error(format!("the encoder failed ({s}){said}"))),
             Err(e) => Err(self.error(format!("the encoder was lost ({e})"))),

@@ -595,5 +595,26 @@ fn a_full_disk_names_the_report_file_and_leaves_nothing() -> TestResult {
             listing(disk.path())
         );
     }
+    // synth's video, through OpenCV's writer, which says nothing of a failed write:
+    // it is read back.
+    let Some(disk) = SmallDisk::mount("40k")? else {
+        return Ok(());
+    };
+    let out = disk.path().join("synth");
+    let (code, stderr) = failure(
+        srs_track()
+            .args(["synth", "--gait", "sidewinding", "--duration", "2"])
+            .args(["--width", "640", "--height", "360", "--quiet", "--out"])
+            .arg(&out),
+    );
+    assert_one_error_line(&stderr);
+    assert_eq!(code, 2, "{stderr}");
+    let named = format!("error: cannot write {}: ", out.join("video.mp4").display());
+    assert!(stderr.starts_with(&named), "{stderr}");
+    assert!(
+        listing(disk.path()).is_empty(),
+        "{:?}",
+        listing(disk.path())
+    );
     Ok(())
 }

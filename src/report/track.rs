@@ -17,7 +17,7 @@ use super::plots::{legend_corner, render, segments, Chart, DrawResult};
 use super::{commit_temporary, temporary_path, write_atomic};
 use crate::calibration::{homography, layout_corners, FloorCalibration};
 use crate::config::{FloorLayout, RobotSpec};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::predict;
 use crate::track::{self, BandStatus, FrameTrack};
 use crate::trial::{Trial, VELOCITY_WINDOW_S};
@@ -1014,7 +1014,6 @@ pub struct Overlay {
     tmp: PathBuf,
     path: PathBuf,
     drawer: Drawer,
-    frames: u64,
 }
 
 /// Draws tracks on frames; remembers the centroid's path.
@@ -1211,16 +1210,13 @@ impl Overlay {
             tmp,
             path: path.to_path_buf(),
             drawer: Drawer::new(calibration),
-            frames: 0,
         })
     }
 
     /// Draws and appends one frame.
     pub fn add(&mut self, frame: &Frame, track: &FrameTrack) -> Result<()> {
         let img = self.drawer.draw(frame, track, &self.path)?;
-        self.sink.write(&img)?;
-        self.frames += 1;
-        Ok(())
+        self.sink.write(&img)
     }
 
     /// Whether the frames go through an `ffmpeg` process (else OpenCV's writer).
@@ -1229,28 +1225,10 @@ impl Overlay {
         matches!(self.sink, OverlaySink::Pipe(_))
     }
 
-    /// Closes the video, reads it back (it must open and hold every frame added:
-    /// neither encoder can be trusted to report a file it could not write whole),
-    /// and gives it its name.
+    /// Closes the video (read back by its sink: [`crate::video::check_written`]) and
+    /// gives it its name.
     pub fn finish(self) -> Result<()> {
-        let checked = self.sink.finish().and_then(|()| {
-            let held = crate::video::FrameSource::open(&self.tmp)
-                .map(|video| video.frame_count())
-                .map_err(|e| e.to_string());
-            match held {
-                Ok(n) if n == self.frames => Ok(()),
-                Ok(n) => Err(format!(
-                    "the video written holds {n} of its {} frames",
-                    self.frames
-                )),
-                Err(e) => Err(format!("the video written cannot be read back ({e})")),
-            }
-            .map_err(|message| Error::Write {
-                path: self.tmp.clone(),
-                message,
-            })
-        });
-        if let Err(e) = checked {
+        if let Err(e) = self.sink.finish() {
             let _ = std::fs::remove_file(&self.tmp);
             return Err(e);
         }
@@ -1378,7 +1356,7 @@ mod tests {
             (
                 "torn",
                 format!("head -c 20000 '{}' > \"$out\"", video.display()),
-                "cannot be read back",
+                "does not open as one",
             ),
             (
                 "short",
