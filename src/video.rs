@@ -140,6 +140,11 @@ impl FrameSink {
         Ok(())
     }
 
+    /// Closes the file without reading it back (it is to be removed).
+    pub fn close(mut self) {
+        let _ = self.writer.release();
+    }
+
     /// Flushes and closes the file, then reads it back ([`check_written`]: OpenCV's
     /// writer reports no failed write, a full disk included).
     pub fn finish(mut self) -> Result<()> {

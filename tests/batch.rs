@@ -312,9 +312,9 @@ fn a_stopped_batch_stops_its_trials_and_leaves_no_torn_report() -> TestResult {
     Ok(())
 }
 
-/// Waits (up to a minute) until a process other than `batch` names `out` on its
-/// command line: a trial the batch started, so the batch is past its set-up. Off
-/// Linux, a fixed wait.
+/// Waits (up to a minute, then fails) until a process other than `batch` names `out`
+/// on its command line: a trial the batch started (or is starting), so the batch is
+/// past its set-up. Off Linux, a fixed wait.
 fn wait_for_a_trial(out: &Path, batch: u32) {
     let needle = out.to_string_lossy().into_owned();
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
@@ -328,6 +328,7 @@ fn wait_for_a_trial(out: &Path, batch: u32) {
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
+    panic!("the batch started no trial within a minute");
 }
 
 /// Processes whose command line mentions `needle`.

@@ -482,9 +482,6 @@ fn the_model_cache_gives_the_prediction_of_a_fresh_model_run() -> TestResult {
     Ok(())
 }
 
-/// An output folder given relative to the working folder, its first part holding a
-/// colon (`run:1/report`): the overlay is written there, not taken for a URL of some
-/// protocol `run` by the encoder.
 /// A relative path whose first part holds a colon (`run:1/report`) is a file, not a
 /// protocol FFmpeg should look for ("Protocol not found"), read or written, by OpenCV
 /// or by the overlay's encoder.

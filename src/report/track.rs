@@ -1177,9 +1177,7 @@ impl OverlaySink {
     fn abandon(self) {
         match self {
             OverlaySink::Pipe(pipe) => pipe.abandon(),
-            OverlaySink::OpenCv(sink) => {
-                let _ = sink.finish();
-            }
+            OverlaySink::OpenCv(sink) => sink.close(),
         }
     }
 }
