@@ -182,9 +182,9 @@ pub fn check_written(path: &Path, frames: u64) -> Result<()> {
 }
 
 /// `path` as OpenCV hands it to FFmpeg: a relative path starts `./`, so that a first
-/// part holding a colon (`run:1/video.mp4`) is not read as a protocol's name (OpenCV
-/// takes no `file:` URL: it looks at the name for an image sequence). `None` where
-/// the path is not UTF-8.
+/// part holding a colon (`run:1/video.mp4`) is not read as a protocol's name (a name
+/// that is still a plain path, for what OpenCV itself does with it, where a `file:`
+/// URL might not be). `None` where the path is not UTF-8.
 fn opencv_name(path: &Path) -> Option<String> {
     let name = path.to_str()?;
     Some(if path.is_relative() {
