@@ -285,9 +285,18 @@ impl PublicNames {
                     return Error::Write { path, message };
                 }
                 let (staged, shown) = (path.display().to_string(), public.display().to_string());
+                // The file itself, then any other the message names in the staging
+                // folder (a commit's error names the folder, its words a file in it).
+                let (folder, report) = (
+                    self.staging.display().to_string(),
+                    self.dir.display().to_string(),
+                );
                 let message = message
                     .replace(&format!("file:{staged}"), &shown)
-                    .replace(&staged, &shown);
+                    .replace(&staged, &shown)
+                    .replace(&format!("file:{folder}"), &report)
+                    .replace(&folder, &report)
+                    .replace(&format!("/.tmp-{}-", std::process::id()), "/");
                 Error::Write {
                     path: public,
                     message,
@@ -486,8 +495,12 @@ mod tests {
         assert!(!shown.contains(".tmp-"), "{shown}");
         // The staging folder itself is the report folder; paths elsewhere and other
         // errors are left as they are.
-        match names.error(write_error(report.staging(), "x")) {
-            Error::Write { path, .. } => assert_eq!(path, dir),
+        let inside = format!("cannot sync {}", tmp.display());
+        match names.error(write_error(report.staging(), inside)) {
+            Error::Write { path, message } => {
+                assert_eq!(path, dir);
+                assert_eq!(message, format!("cannot sync {public}"));
+            }
             other => panic!("{other:?}"),
         }
         let elsewhere = root.path().join("b.csv");
