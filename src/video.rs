@@ -80,10 +80,12 @@ impl FrameSink {
             path: path.to_path_buf(),
             message,
         };
-        let name =
-            opencv_name(path).ok_or_else(|| write_error("the path is not valid UTF-8".into()))?;
+        let plain = plain_path(path);
+        let name = plain
+            .to_str()
+            .ok_or_else(|| write_error("the path is not valid UTF-8".into()))?;
         let size = Size::new(width as i32, height as i32);
-        let writer = videoio::VideoWriter::new(&name, codec.fourcc()?, fps, size, true)
+        let writer = videoio::VideoWriter::new(name, codec.fourcc()?, fps, size, true)
             .map_err(|e| write_error(e.to_string()))?;
         if !writer.is_opened().map_err(|e| write_error(e.to_string()))? {
             return Err(write_error(format!(
@@ -181,26 +183,15 @@ pub fn check_written(path: &Path, frames: u64) -> Result<()> {
     }
 }
 
-/// `path` as OpenCV hands it to FFmpeg: a relative path starts `./`, so that a first
-/// part holding a colon (`run:1/video.mp4`) is not read as a protocol's name (a name
-/// that is still a plain path, for what OpenCV itself does with it, where a `file:`
-/// URL might not be). `None` where the path is not UTF-8.
-fn opencv_name(path: &Path) -> Option<String> {
-    let name = path.to_str()?;
-    Some(if path.is_relative() {
-        format!("./{name}")
+/// `path` as it is handed to FFmpeg, by OpenCV or on the `ffmpeg` command line: a
+/// relative path starts `./`, so that a first part holding a colon
+/// (`run:1/video.mp4`) is not read as a protocol's name ("Protocol not found").
+fn plain_path(path: &Path) -> PathBuf {
+    if path.is_relative() {
+        Path::new(".").join(path)
     } else {
-        name.to_owned()
-    })
-}
-
-/// `path` as FFmpeg's `file:` URL: a relative path whose first part holds a colon
-/// (`run:1/report`) would otherwise be read as a protocol's name ("Protocol not
-/// found").
-fn file_url(path: &Path) -> std::ffi::OsString {
-    let mut url = std::ffi::OsString::from("file:");
-    url.push(path.as_os_str());
-    url
+        path.to_path_buf()
+    }
 }
 
 /// What [`EncoderPipe::create`] has its program encode first, to know that it can
@@ -288,7 +279,7 @@ impl EncoderPipe {
                 "+faststart",
             ])
             .args(["-f", "mp4"])
-            .arg(file_url(path))
+            .arg(plain_path(path))
             .stdin(Stdio::piped())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -456,9 +447,11 @@ impl FrameSource {
                 "is empty (0 bytes); was the recording copied whole?".into(),
             ));
         }
-        let name =
-            opencv_name(path).ok_or_else(|| video_error("the path is not valid UTF-8".into()))?;
-        let capture = videoio::VideoCapture::from_file(&name, videoio::CAP_FFMPEG)
+        let plain = plain_path(path);
+        let name = plain
+            .to_str()
+            .ok_or_else(|| video_error("the path is not valid UTF-8".into()))?;
+        let capture = videoio::VideoCapture::from_file(name, videoio::CAP_FFMPEG)
             .map_err(|e| video_error(e.to_string()))?;
         if !capture
             .is_opened()

@@ -492,32 +492,24 @@ fn paths_whose_first_part_holds_a_colon_are_files() -> TestResult {
     for name in ["video.mp4", "floor.toml"] {
         std::fs::copy(sample(name), dir.path().join("in:1").join(name))?;
     }
-    let output = srs_track()
+    srs_track()
         .current_dir(dir.path())
         .args(["in:1/video.mp4", "--calib", "in:1/floor.toml"])
         .args(["--freq", "0.5", "--end", "0.5"])
         .args(["--overlay", "--quiet", "--out", "run:1/report"])
-        .output()?;
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+        .assert()
+        .success();
     let overlay = dir.path().join("run:1/report/overlay.mp4");
     let source = srs_track::video::FrameSource::open(&overlay)?;
     assert!(source.frame_count() >= 15, "{}", source.frame_count());
     // synth's video, through OpenCV's writer.
-    let output = srs_track()
+    srs_track()
         .current_dir(dir.path())
         .args(["synth", "--gait", "sidewinding", "--duration", "1.1"])
         .args(["--width", "320", "--height", "180", "--quiet"])
         .args(["--out", "run:2/synth"])
-        .output()?;
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+        .assert()
+        .success();
     let video = dir.path().join("run:2/synth/video.mp4");
     assert!(srs_track::video::FrameSource::open(&video)?.frame_count() >= 30);
     Ok(())

@@ -284,18 +284,13 @@ impl PublicNames {
                 if public == path {
                     return Error::Write { path, message };
                 }
-                let (staged, shown) = (path.display().to_string(), public.display().to_string());
-                // The file itself, then any other the message names in the staging
-                // folder (a commit's error names the folder, its words a file in it).
-                let (folder, report) = (
-                    self.staging.display().to_string(),
-                    self.dir.display().to_string(),
-                );
+                // Every name the message quotes in the staging folder, as [`Self::path`]
+                // maps it: the folder, then the temporary prefix.
                 let message = message
-                    .replace(&format!("file:{staged}"), &shown)
-                    .replace(&staged, &shown)
-                    .replace(&format!("file:{folder}"), &report)
-                    .replace(&folder, &report)
+                    .replace(
+                        &self.staging.display().to_string(),
+                        &self.dir.display().to_string(),
+                    )
                     .replace(&format!("/.tmp-{}-", std::process::id()), "/");
                 Error::Write {
                     path: public,
@@ -485,7 +480,7 @@ mod tests {
         }
         // A temporary name loses its prefix, in the path and where the message quotes it.
         let tmp = temporary_path(&report.staging().join("overlay.mp4"));
-        let said = format!("Error closing file file:{}: No space left", tmp.display());
+        let said = format!("Error closing file {}: No space left", tmp.display());
         let shown = names.error(write_error(&tmp, said)).to_string();
         let public = dir.join("overlay.mp4").display().to_string();
         assert_eq!(

@@ -1349,7 +1349,8 @@ mod tests {
         let dir = tempfile::tempdir().map_err(|e| crate::error::Error::Model(e.to_string()))?;
         let video = Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/helical-rolling/video.mp4");
         // Each passes the probe, reads every frame, then writes its file quietly.
-        let head = "case \"$*\" in *lavfi*) exit 0;; esac\nfor a; do out=${a#file:}; done\ncat >/dev/null\n";
+        let head =
+            "case \"$*\" in *lavfi*) exit 0;; esac\nfor a; do out=$a; done\ncat >/dev/null\n";
         let cases = [
             (
                 "torn",
@@ -1367,7 +1368,7 @@ mod tests {
             (
                 "trailer",
                 format!(
-                    "ffmpeg -v error -y -i '{}' -frames:v 5 -c copy -f mp4 \"$out\"\necho \"Error writing trailer of file:$out: No space left on device\" >&2",
+                    "ffmpeg -v error -y -i '{}' -frames:v 5 -c copy -f mp4 \"$out\"\necho \"Error writing trailer of $out: No space left on device\" >&2",
                     video.display()
                 ),
                 "the encoder reported an error: Error writing trailer",
