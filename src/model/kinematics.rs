@@ -104,16 +104,6 @@ impl SectionJoints {
         (u, v)
     }
 
-    /// The section's bend axis in its base frame, scaled by the curvature:
-    /// `(−v, u, 0)/L` for a section of length `length`. The section is an arc that
-    /// turns about this axis, so at any point of it the axis's curvature vector
-    /// (`dt/ds`, towards the centre of the bend) is this vector, in the world, × the
-    /// tangent there.
-    pub fn bend_axis(&self, r: f64, length: f64) -> Vector3<f64> {
-        let (u, v) = self.curvature(r);
-        Vector3::new(-v, u, 0.0) / length
-    }
-
     /// Bending angle φ ∈ [0, ∞) and direction θ ∈ (-π, π].
     pub fn bend(&self, r: f64) -> (f64, f64) {
         let (u, v) = self.curvature(r);
@@ -282,20 +272,6 @@ impl RobotPose {
         self.frame_at(xi) * Point3::new(radius * sigma.cos(), radius * sigma.sin(), 0.0)
     }
 
-    /// The neutral axis's curvature vector at arc length `s` (`dt/ds`, 1/m, towards
-    /// the centre of the bend): zero in the straight gaps.
-    pub fn curvature_at_arc_length(&self, s: f64) -> Vector3<f64> {
-        let g = &self.geometry;
-        match Station::at(g, s) {
-            Station::Inside { section, .. } => {
-                let axis = self.section_bases[section].rotation
-                    * self.joints[section].bend_axis(g.actuator_radius, g.section_length);
-                axis.cross(&(self.frame_at_arc_length(s).rotation * Vector3::z()))
-            }
-            Station::Gap { .. } => Vector3::zeros(),
-        }
-    }
-
     /// Pose of the neutral axis at arc length `s` from the base, gaps included:
     /// inside a gap the backbone runs straight along the previous section's tip axis.
     pub fn frame_at_arc_length(&self, s: f64) -> IsometryMatrix3<f64> {
@@ -450,94 +426,6 @@ impl AxisStations {
         }
     }
 
-    /// Each station's bend axis in the world ([`SectionJoints::bend_axis`]; zero in
-    /// a gap), for the body of the last [`AxisStations::points`] call, which must
-    /// have had these `joints` and `base`: a station's curvature vector is its bend
-    /// axis × its tangent.
-    pub fn bend_axes(
-        &self,
-        joints: &[SectionJoints],
-        base: IsometryMatrix3<f64>,
-        out: &mut Vec<Vector3<f64>>,
-    ) {
-        let g = self.geometry;
-        out.clear();
-        out.resize(self.count, Vector3::zeros());
-        let gap = Translation3::new(0.0, 0.0, g.section_gap);
-        let mut frame = base;
-        for (k, &q) in joints.iter().enumerate() {
-            let axis = frame.rotation * q.bend_axis(g.actuator_radius, g.section_length);
-            for &(j, _) in &self.inside[k] {
-                out[j] = axis;
-            }
-            if k + 1 < g.sections {
-                frame = frame * self.tip(k, q) * gap;
-            }
-        }
-    }
-
-    /// How [`AxisStations::bend_axes`] move with the body's parameters, entry `j·K +
-    /// k` as in [`AxisStations::derivatives`] (same `base_twists`); `axes` are the
-    /// bend axes of the same `joints` and `base`.
-    pub fn bend_axis_derivatives(
-        &self,
-        joints: &[SectionJoints],
-        base: IsometryMatrix3<f64>,
-        base_twists: &[(Vector3<f64>, Vector3<f64>)],
-        axes: &[Vector3<f64>],
-        out: &mut Vec<Vector3<f64>>,
-    ) {
-        let g = self.geometry;
-        let (length, r) = (g.section_length, g.actuator_radius);
-        let columns = 2 * g.sections + base_twists.len();
-        out.clear();
-        out.resize(self.count * columns, Vector3::zeros());
-        for (b, (_, w)) in base_twists.iter().enumerate() {
-            for (j, axis) in axes.iter().enumerate() {
-                out[j * columns + 2 * g.sections + b] = w.cross(axis);
-            }
-        }
-        let gap = Translation3::new(0.0, 0.0, g.section_gap);
-        let mut frame = base;
-        for (k, &q) in joints.iter().enumerate() {
-            let tip = self.tip(k, q);
-            for l in 0..2 {
-                let mut moved = q;
-                if l == 0 {
-                    moved.l1 += JOINT_STEP_M;
-                } else {
-                    moved.l2 += JOINT_STEP_M;
-                }
-                let column = 2 * k + l;
-                // The axis is linear in the joints: its difference is its derivative.
-                let own = frame.rotation * (moved.bend_axis(r, length) - q.bend_axis(r, length))
-                    / JOINT_STEP_M;
-                for &(j, _) in &self.inside[k] {
-                    out[j * columns + column] = own;
-                }
-                let (_, w) = tip_twist(&frame, &tip, moved, length, r);
-                for later in k + 1..g.sections {
-                    for &(j, _) in &self.inside[later] {
-                        out[j * columns + column] = w.cross(&axes[j]);
-                    }
-                }
-            }
-            if k + 1 < g.sections {
-                frame = frame * tip * gap;
-            }
-        }
-    }
-
-    /// Section `k`'s tip frame for `q`: kept from the last [`AxisStations::points`]
-    /// where its joints were these, else computed.
-    fn tip(&self, k: usize, q: SectionJoints) -> IsometryMatrix3<f64> {
-        let g = self.geometry;
-        match &self.kept[k] {
-            Some(kept) if kept.0 == q => kept.1,
-            _ => section_frame(q, 1.0, g.section_length, g.actuator_radius),
-        }
-    }
-
     /// How the stations' axis points and tangents move with the body's parameters:
     /// first each section's two joints (`l1`, `l2`), then the rigid motions
     /// `base_twists` of the whole body, each `(v, w)` moving a point `p` by
@@ -612,7 +500,18 @@ impl AxisStations {
                     out[j * columns + column] = (Point3::from(rotation * dp), rotation * dt);
                 }
                 // The tip's twist, in the world: beyond the tip the body moves rigidly.
-                let (v, w) = tip_twist(&frame, &tip, moved, length, r);
+                let moved_tip = section_frame(moved, 1.0, length, r);
+                let spin = (moved_tip.rotation.matrix() - tip.rotation.matrix()) / h
+                    * tip.rotation.matrix().transpose();
+                let w_local = Vector3::new(
+                    (spin[(2, 1)] - spin[(1, 2)]) / 2.0,
+                    (spin[(0, 2)] - spin[(2, 0)]) / 2.0,
+                    (spin[(1, 0)] - spin[(0, 1)]) / 2.0,
+                );
+                let dt_local = (moved_tip.translation.vector - tip.translation.vector) / h;
+                let w = rotation * w_local;
+                let origin = frame * Point3::from(tip.translation.vector);
+                let v = rotation * dt_local - w.cross(&origin.coords);
                 for &(j, _) in &self.gaps[k] {
                     rigid(out, j, column, (v, w));
                 }
@@ -627,33 +526,6 @@ impl AxisStations {
             }
         }
     }
-}
-
-/// How the body beyond a section's tip moves, in the world, when the section's
-/// joints go from those of `tip` (its tip frame, on the section's base `frame`) to
-/// `moved` ([`JOINT_STEP_M`] further in one of them): the twist `(v, w)` per unit
-/// step, moving a point `p` by `v + w × p`.
-fn tip_twist(
-    frame: &IsometryMatrix3<f64>,
-    tip: &IsometryMatrix3<f64>,
-    moved: SectionJoints,
-    length: f64,
-    r: f64,
-) -> (Vector3<f64>, Vector3<f64>) {
-    let h = JOINT_STEP_M;
-    let moved_tip = section_frame(moved, 1.0, length, r);
-    let spin = (moved_tip.rotation.matrix() - tip.rotation.matrix()) / h
-        * tip.rotation.matrix().transpose();
-    let w_local = Vector3::new(
-        (spin[(2, 1)] - spin[(1, 2)]) / 2.0,
-        (spin[(0, 2)] - spin[(2, 0)]) / 2.0,
-        (spin[(1, 0)] - spin[(0, 1)]) / 2.0,
-    );
-    let dt_local = (moved_tip.translation.vector - tip.translation.vector) / h;
-    let rotation = frame.rotation.matrix();
-    let w = rotation * w_local;
-    let origin = frame * Point3::from(tip.translation.vector);
-    (rotation * dt_local - w.cross(&origin.coords), w)
 }
 
 /// The step (m of actuator length) by which [`AxisStations::derivatives`] differences
@@ -856,28 +728,5 @@ mod tests {
             prev = p;
         }
         assert!((length - 1.11).abs() < 1e-7, "length {length}");
-    }
-
-    #[test]
-    fn the_curvature_is_the_tangents_derivative_along_the_body() {
-        let g = RobotGeometry::srs4();
-        let pose = RobotPose::new(g, &q_a(), base_frame([0.1, -0.2, 0.05, 0.3, 0.8, -0.4]));
-        let tangent = |s: f64| pose.frame_at_arc_length(s).rotation * Vector3::z();
-        let h = 1e-6;
-        for k in 1..110 {
-            let s = k as f64 * 0.01;
-            let differenced = (tangent(s + h) - tangent(s - h)) / (2.0 * h);
-            let curvature = pose.curvature_at_arc_length(s);
-            // Away from a section's ends, where the tangent's derivative jumps.
-            let pitch = g.section_length + g.section_gap;
-            let along = s % pitch;
-            if (along - g.section_length).abs() < 2.0 * h || along < 2.0 * h {
-                continue;
-            }
-            assert!(
-                (differenced - curvature).norm() < 1e-6,
-                "s {s}: {differenced:?} vs {curvature:?}"
-            );
-        }
     }
 }

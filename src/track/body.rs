@@ -481,11 +481,6 @@ fn lower_hull(points: &[Point3<f64>], at: &Point2<f64>) -> Option<HullFacet> {
 /// axis points (m) and tangents.
 const APPEARANCE_STEP: f64 = 1e-7;
 
-/// The step (1/m) of a band's bend axis in [`BodyModel::jacobian`]'s differences:
-/// the curvature moves a band's centre by up to about ρ²/3 per unit (0.13 mm per 1/m),
-/// nearly linearly, so a step this large keeps the difference well above rounding.
-const AXIS_STEP: f64 = 1e-3;
-
 /// The right Jacobian of the rotation vector `ω`: `exp(ω + δ) ≈ exp(ω)·exp(J_r(ω)·δ)`,
 /// `J_r = I − (1 − cos θ)/θ²·[ω]× + (θ − sin θ)/θ³·[ω]×²` (series below θ = 1e-4).
 fn right_jacobian(omega: &Vector3<f64>) -> Matrix3<f64> {
@@ -646,10 +641,6 @@ struct Scratch {
     points: [Vec<AxisPoint>; 3],
     /// Room for [`AxisStations::derivatives`].
     moved: Vec<AxisPoint>,
-    /// The bands' stations' bend axes ([`AxisStations::bend_axes`]), and room for
-    /// their derivatives.
-    axes: Vec<Vector3<f64>>,
-    moved_axes: Vec<Vector3<f64>>,
     /// Room for one band's rows of the Jacobian, by column.
     chain: Vec<[f64; 5]>,
 }
@@ -724,13 +715,6 @@ impl BodyModel {
     /// the camera and `ρ²/3` across; an end band adds its cap, a disc (`ρ²/4` in its
     /// plane), weighted by its area facing the camera. The mixture's mean is
     /// projected, its covariance carried through the projection's Jacobian.
-    ///
-    /// A band on a bent section is a slice of a torus: with the curvature vector `k`
-    /// (1/m, towards the centre of the bend) its skin's area element is `1 − ρ k·n`
-    /// around the tube, so the outside of the bend weighs more. To first order in
-    /// `ρk`, with `kn = ρ k·n_v` (towards the camera) and `kb = ρ k·b_v` (across), the
-    /// ring's weight is × `(1 − (π/4)·kn)` and its centre `ρ·(n_v·(π/2 − 4kn/3) −
-    /// b_v·2kb/3) / (2 − (π/2)·kn)` off the axis, plus the arc's own sag `k L²/24`.
     pub fn appearance(&self, pose: &RobotPose, i: usize) -> Option<Appearance> {
         let (a, b) = self.paint[i];
         let length = self.geometry.total_length();
@@ -739,9 +723,7 @@ impl BodyModel {
             let f = pose.frame_at_arc_length(s);
             (f * Point3::origin(), f.rotation * Vector3::z())
         };
-        let mid = (a + b) / 2.0;
-        let k = pose.curvature_at_arc_length(mid);
-        self.appearance_at(i, &axis(mid), &k, |e| axis(ends[e]))
+        self.appearance_at(i, &axis((a + b) / 2.0), |e| axis(ends[e]))
     }
 
     /// [`BodyModel::appearance`] of band `i` from the body's axis point and tangent
@@ -751,7 +733,6 @@ impl BodyModel {
         &self,
         i: usize,
         &(mid, t): &AxisPoint,
-        k: &Vector3<f64>,
         end: impl Fn(usize) -> AxisPoint,
     ) -> Option<Appearance> {
         let (a, b) = self.paint[i];
@@ -779,16 +760,9 @@ impl BodyModel {
             let cov = t * t.transpose() * (len * len / 12.0)
                 + nv * nv.transpose() * (r2 * (2.0 / 3.0 - std::f64::consts::PI.powi(2) / 16.0))
                 + bv * bv.transpose() * (r2 / 3.0);
-            let kn = radius * k.dot(&nv);
-            let kb = radius * k.dot(&bv);
-            let half_pi = std::f64::consts::FRAC_PI_2;
-            let denom = 2.0 - half_pi * kn;
-            let offset =
-                (nv * (half_pi - 4.0 / 3.0 * kn) - bv * (2.0 / 3.0 * kb)) * (radius / denom);
-            let kperp = k - t * k.dot(&t);
             push((
-                radius * len * sin / dist2 * denom,
-                c + offset + kperp * (len * len / 24.0),
+                2.0 * radius * len * sin / dist2,
+                c + nv * (std::f64::consts::FRAC_PI_4 * radius),
                 cov,
             ));
         }
@@ -867,17 +841,10 @@ impl BodyModel {
             let f = pose.frame_at_arc_length(s);
             let c = f * Point3::origin();
             let (e1, e2) = (f.rotation * Vector3::x(), f.rotation * Vector3::y());
-            let k = pose.curvature_at_arc_length(s);
             for (cos, sin) in &self.around {
                 let n = e1 * *cos + e2 * *sin;
                 let p = c + n * radius;
-                acc.add(
-                    &self.camera,
-                    &p,
-                    &n,
-                    &eye,
-                    patch * (1.0 - radius * k.dot(&n)),
-                );
+                acc.add(&self.camera, &p, &n, &eye, patch);
             }
         }
         let length = self.geometry.total_length();
@@ -935,8 +902,6 @@ impl BodyModel {
             stations: self.stations.clone(),
             points: Default::default(),
             moved: Vec::new(),
-            axes: Vec::new(),
-            moved_axes: Vec::new(),
             chain: Vec::new(),
         }
     }
@@ -956,14 +921,12 @@ impl BodyModel {
         let [bands_at, floor_at, centres_at] = &mut scratch.stations;
         let [bands, floor, centres] = &mut scratch.points;
         bands_at.points(&state.joints, base, bands);
-        bands_at.bend_axes(&state.joints, base, &mut scratch.axes);
         let nb = self.band_s.len();
         let (mids, ends) = bands.split_at(nb);
         let mut r = Vec::with_capacity(2 * observed.len() + self.floor_s.len() + 1 + step.len());
         for (i, obs) in observed.iter().enumerate() {
             let Some(obs) = obs else { continue };
-            let curvature = scratch.axes[i].cross(&mids[i].1);
-            let app = self.appearance_at(i, &mids[i], &curvature, |e| ends[e]);
+            let app = self.appearance_at(i, &mids[i], |e| ends[e]);
             match app {
                 Some(a) => {
                     r.push((a.centre.x - obs.centre.x) / PIXEL_SIGMA);
@@ -1077,13 +1040,9 @@ impl BodyModel {
             points: [bands, floor, centres],
             moved,
             chain,
-            axes,
-            moved_axes,
         } = scratch;
         bands_at.points(&state.joints, base, bands);
         bands_at.derivatives(&state.joints, base, &twists, bands, moved);
-        bands_at.bend_axes(&state.joints, base, axes);
-        bands_at.bend_axis_derivatives(&state.joints, base, &twists, axes, moved_axes);
         let bands: &[AxisPoint] = bands;
         let nb = self.band_s.len();
         let length = self.geometry.total_length();
@@ -1110,12 +1069,8 @@ impl BodyModel {
                 }
             }
             let inputs = &inputs[..count];
-            // The band's curvature is its bend axis × its tangent: the tangent's
-            // steps move it too, and the axis gets three steps of its own (none for
-            // a band in a straight gap, whose axis is zero and stays so).
-            let look = |probe: &[AxisPoint; 3], axis: &Vector3<f64>| -> Option<[f64; 5]> {
-                let curvature = axis.cross(&probe[0].1);
-                let a = self.appearance_at(i, &probe[0], &curvature, |e| {
+            let look = |probe: &[AxisPoint; 3]| -> Option<[f64; 5]> {
+                let a = self.appearance_at(i, &probe[0], |e| {
                     inputs[1..]
                         .iter()
                         .position(|&j| j == nb + e)
@@ -1134,34 +1089,25 @@ impl BodyModel {
             for (slot, &j) in inputs.iter().enumerate() {
                 probe[slot] = bands[j];
             }
-            let mut axis = axes[i];
-            if let Some(here) = look(&probe, &axis) {
-                let bent = axis != Vector3::zeros();
+            if let Some(here) = look(&probe) {
                 for (slot, &j) in inputs.iter().enumerate() {
-                    let steps = if slot == 0 && bent { 9 } else { 6 };
-                    for c in 0..steps {
-                        let (saved, saved_axis) = (probe[slot], axis);
-                        let step = if c < 6 { h } else { AXIS_STEP };
-                        match c {
-                            0..3 => probe[slot].0[c] += step,
-                            3..6 => probe[slot].1[c - 3] += step,
-                            _ => axis[c - 6] += step,
+                    for c in 0..6 {
+                        let saved = probe[slot];
+                        if c < 3 {
+                            probe[slot].0[c] += h;
+                        } else {
+                            probe[slot].1[c - 3] += h;
                         }
-                        let stepped = look(&probe, &axis);
-                        (probe[slot], axis) = (saved, saved_axis);
+                        let stepped = look(&probe);
+                        probe[slot] = saved;
                         let Some(stepped) = stepped else { continue };
                         let mut g = [0.0; 5];
                         for r in 0..used {
-                            g[r] = (stepped[r] - here[r]) / step;
+                            g[r] = (stepped[r] - here[r]) / h;
                         }
                         let motion = &moved[j * columns..(j + 1) * columns];
-                        let turned = &moved_axes[j * columns..(j + 1) * columns];
-                        for (k, (dk, (dp, dt))) in chain.iter_mut().zip(motion).enumerate() {
-                            let along = match c {
-                                0..3 => dp[c],
-                                3..6 => dt[c - 3],
-                                _ => turned[k][c - 6],
-                            };
+                        for (dk, (dp, dt)) in chain.iter_mut().zip(motion) {
+                            let along = if c < 3 { dp[c] } else { dt[c - 3] };
                             for r in 0..used {
                                 dk[r] += g[r] * along;
                             }
@@ -1860,9 +1806,8 @@ pub(crate) mod tests {
             for i in 0..13 {
                 let a = model.appearance(&pose, i).expect("visible");
                 let b = model.appearance_sampled(&pose, i).expect("visible");
-                // The closed form is a first-order projection of the bent band
-                // (0.04 px at most here; the straight band's was up to 0.33 px off).
-                assert!((a.centre - b.centre).norm() < 0.05, "band {i}: {a:?} {b:?}");
+                // The closed form is a first-order projection of a straight band.
+                assert!((a.centre - b.centre).norm() < 0.1, "band {i}: {a:?} {b:?}");
                 for k in 0..3 {
                     assert!(
                         (a.cov[k] - b.cov[k]).abs() < 0.06 * b.cov[0].max(b.cov[2]),
