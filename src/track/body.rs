@@ -481,18 +481,6 @@ fn lower_hull(points: &[Point3<f64>], at: &Point2<f64>) -> Option<HullFacet> {
 /// axis points (m) and tangents.
 const APPEARANCE_STEP: f64 = 1e-7;
 
-/// How much of a band's half-extent another stretch must cover to hide it
-/// ([`BodyModel::hidden_bands`]).
-const HIDING_SHARE: f64 = 0.5;
-
-/// The spacing (m) of the neutral-axis samples [`BodyModel::hidden_bands`] tests.
-const HIDING_SAMPLE_M: f64 = 0.005;
-
-/// The stretch of arc length (m) either side of a band that cannot hide it: its own
-/// tube, which a bend no tighter than the body's can fold into view of it only
-/// beyond this.
-const OWN_STRETCH_M: f64 = 0.08;
-
 /// The right Jacobian of the rotation vector `ω`: `exp(ω + δ) ≈ exp(ω)·exp(J_r(ω)·δ)`,
 /// `J_r = I − (1 − cos θ)/θ²·[ω]× + (θ − sin θ)/θ³·[ω]×²` (series below θ = 1e-4).
 fn right_jacobian(omega: &Vector3<f64>) -> Matrix3<f64> {
@@ -878,52 +866,6 @@ impl BodyModel {
             }
         }
         acc.finish()
-    }
-
-    /// Which bands `pose` hides from the camera, wholly or in part, behind another
-    /// stretch of the body (a raised tail lying across it in the image): a band is
-    /// hidden where the neutral axis, more than [`OWN_STRETCH_M`] of arc length
-    /// away from it, passes in front of it within `ρ + max(ρ, w/2)` of the ray to
-    /// its nearest skin point (the other stretch's radius, and the band's own
-    /// half-extent in the image). Such a band's blob, cut by the other stretch or
-    /// merged with its bands, tells nothing of its place.
-    pub fn hidden_bands(&self, pose: &RobotPose) -> Vec<bool> {
-        let length = self.geometry.total_length();
-        let radius = self.geometry.radius;
-        let count = (length / HIDING_SAMPLE_M).ceil() as usize;
-        let axis: Vec<(f64, Point3<f64>)> = (0..=count)
-            .map(|k| {
-                let s = length * k as f64 / count as f64;
-                (s, pose.frame_at_arc_length(s) * Point3::origin())
-            })
-            .collect();
-        (0..self.band_s.len())
-            .map(|i| {
-                let (a, b) = self.paint[i];
-                let reach = radius + HIDING_SHARE * radius.max((b - a) / 2.0);
-                let f = pose.frame_at_arc_length(self.band_s[i]);
-                let centre = f * Point3::origin();
-                let tangent = f.rotation * Vector3::z();
-                let view = self.eye - centre;
-                let across = view - tangent * view.dot(&tangent);
-                let skin = if across.norm() > 1e-9 {
-                    centre + across.normalize() * radius
-                } else {
-                    centre
-                };
-                let ray = skin - self.eye;
-                let depth = ray.norm();
-                let d = ray / depth;
-                axis.iter().any(|&(s, q)| {
-                    if (s - self.band_s[i]).abs() < OWN_STRETCH_M {
-                        return false;
-                    }
-                    let v = q - self.eye;
-                    let t = v.dot(&d);
-                    t > 0.0 && t < depth && (v - d * t).norm() < reach
-                })
-            })
-            .collect()
     }
 
     /// Band `i`'s neutral-axis point for `pose`.

@@ -221,15 +221,6 @@ fn score_of(rms_px: f64, missing: usize, bands: usize) -> f64 {
     rms_px * rms_px + 4.0 * missing as f64 / bands.max(1) as f64
 }
 
-/// `predicted` with the bands `hidden` left out.
-fn unhidden(predicted: &[Option<Point2<f64>>], hidden: &[bool]) -> Vec<Option<Point2<f64>>> {
-    predicted
-        .iter()
-        .zip(hidden)
-        .map(|(p, &h)| if h { None } else { *p })
-        .collect()
-}
-
 /// How well a frame's record explains its frame: the mean squared band residual
 /// (px²) plus 4/n px² for each of its n bands it leaves unexplained, here each
 /// band not detected; lower is better. `None` for a frame where the body was not found.
@@ -499,12 +490,6 @@ impl Tracker {
         self.measure(frame, &self.predicted_bands(state))
     }
 
-    /// Which bands `state` hides behind another stretch of the body
-    /// ([`BodyModel::hidden_bands`]).
-    fn hidden_bands(&self, state: &BodyState) -> Vec<bool> {
-        self.model.hidden_bands(&state.pose(self.model.geometry))
-    }
-
     /// Where `state` puts each band's centre in the image.
     fn predicted_bands(&self, state: &BodyState) -> Vec<Option<Point2<f64>>> {
         let pose = state.pose(self.model.geometry);
@@ -672,11 +657,7 @@ impl Tracker {
         first_guess: &[Option<Point2<f64>>],
     ) -> Option<(BodyFit, Vec<Option<BandObservation>>)> {
         let n = self.model.band_s.len();
-        // Bands the last body hides behind another stretch of it are not looked for:
-        // what is there is the other stretch.
-        let hidden = self.hidden_bands(start);
-        let first_guess = unhidden(first_guess, &hidden);
-        let mut observed = self.measure(frame, &first_guess);
+        let mut observed = self.measure(frame, first_guess);
         let enough = |o: &[Option<BandObservation>]| o.iter().flatten().count() >= MIN_BANDS.min(n);
         let mut fit = if enough(&observed) {
             self.fit_checked(start, &mut observed)
@@ -688,21 +669,14 @@ impl Tracker {
         }
         // Second pass: predictions from this frame's fit (or, without one, the
         // whole-frame blobs assigned to the predictions).
-        let (predicted, hidden) = match &fit {
-            Some(f) => {
-                let hidden = self.hidden_bands(&f.state);
-                (unhidden(&self.predicted_bands(&f.state), &hidden), hidden)
-            }
-            None => (first_guess, hidden),
+        let predicted: Vec<Option<Point2<f64>>> = match &fit {
+            Some(f) => self.predicted_bands(&f.state),
+            None => first_guess.to_vec(),
         };
         let mut again = self.measure(frame, &predicted);
-        let missing = again
-            .iter()
-            .zip(&hidden)
-            .filter(|(o, &h)| o.is_none() && !h)
-            .count();
+        let missing = again.iter().filter(|o| o.is_none()).count();
         if missing > 0 {
-            self.claim_blobs(frame, &predicted, &hidden, &mut again);
+            self.claim_blobs(frame, &predicted, &mut again);
         }
         if enough(&again) {
             let from = fit.as_ref().map_or(start, |f| &f.state).clone();
@@ -750,11 +724,10 @@ impl Tracker {
         &self,
         frame: &Frame,
         predicted: &[Option<Point2<f64>>],
-        hidden: &[bool],
         observed: &mut [Option<BandObservation>],
     ) {
         let n = observed.len();
-        if observed.iter().zip(hidden).all(|(o, &h)| o.is_some() || h) {
+        if observed.iter().all(|o| o.is_some()) {
             return;
         }
         let centre = Point2::new(frame.width as f64 / 2.0, frame.height as f64 / 2.0);
@@ -837,7 +810,7 @@ impl Tracker {
                 } else {
                     (i + 1, (i + 2 < n).then_some(i + 2))
                 };
-                if observed[i].is_some() || hidden[i] {
+                if observed[i].is_some() {
                     continue;
                 }
                 let Some(from) = observed[prev].and_then(|o| on_floor(&o.centre)) else {
@@ -866,7 +839,7 @@ impl Tracker {
             }
         }
         for i in 0..n {
-            if observed[i].is_some() || hidden[i] {
+            if observed[i].is_some() {
                 continue;
             }
             let Some(p) = predicted[i] else { continue };
@@ -902,10 +875,8 @@ impl Tracker {
         // Also audit a good-looking track now and then: a body slid by one band along
         // its chain, or bent the mirror way, can fit the image about as well.
         let audit = index % AUDIT_INTERVAL == 0;
-        // Bands the fitted body hides behind another stretch of it are not missed.
         let bad = tracked.as_ref().is_none_or(|(fit, observed)| {
-            let hidden = self.hidden_bands(&fit.state).iter().filter(|&&h| h).count();
-            fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + hidden + 2 < n
+            fit.rms_px > RESTART_RMS_PX || observed.iter().flatten().count() + 2 < n
         });
         let doubtful = audit || bad;
         // A fresh start costs as much as dozens of tracked frames: when merely in
