@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# The study set of synthetic trials, and the accuracy harness on it.
+#
+#   scripts/study.sh make DIR         make the series in DIR (skips trials already there)
+#   scripts/study.sh run DIR [OUT]    run the harness on them; the results to OUT
+#                                     (default DIR/harness-COMMIT.txt) and stdout
+#   scripts/study.sh compare A B      two results side by side, clip by clip
+#
+# The series are those the README's figures come from (6 s, 1280 x 720, noise on):
+#   s1  seeds 11-18, both gaits at 0, 15, 30, 45 degrees (the harness's series 1)
+#   s2  seeds 31-38, the same again
+#   s3  seeds 51-54, sidewinding at 0-45 degrees
+#   s4  seeds 61-64 helical rolling at 0-45 degrees, 65-66 sidewinding at 0 and 15
+# Making them takes about 20 s a trial here (26 trials); a run of the harness on all
+# four, about a minute. The samples are measured on every run as well.
+set -euo pipefail
+
+root=$(cd "$(dirname "$0")/.." && pwd)
+bin=$root/target/release/srs-track
+
+synth() { # DIR GAIT SEED TILT
+  local out=$1/$2-t$4
+  [ -e "$out/video.mp4" ] && return 0
+  "$bin" synth --gait "$2" --seed "$3" --tilt-deg "$4" --duration 6 --out "$out" --quiet
+}
+
+make_series() {
+  local dir=$1 i tilt g
+  (cd "$root" && cargo build --release --locked --quiet)
+  mkdir -p "$dir"/s1 "$dir"/s2 "$dir"/s3 "$dir"/s4
+  for series in s1:11 s2:31; do
+    i=${series#*:}
+    for tilt in 0 15 30 45; do
+      for g in sidewinding helical-rolling; do
+        synth "$dir/${series%:*}" $g $i $tilt
+        i=$((i + 1))
+      done
+    done
+  done
+  i=51
+  for tilt in 0 15 30 45; do synth "$dir/s3" sidewinding $i $tilt; i=$((i + 1)); done
+  i=61
+  for tilt in 0 15 30 45; do synth "$dir/s4" helical-rolling $i $tilt; i=$((i + 1)); done
+  synth "$dir/s4" sidewinding 65 0
+  synth "$dir/s4" sidewinding 66 15
+}
+
+run_series() {
+  local dir=$1 out=${2:-} s
+  [ -n "$out" ] || out=$dir/harness-$(git -C "$root" rev-parse --short HEAD).txt
+  : > "$out.part"
+  for s in s1 s2 s3 s4; do
+    [ -d "$dir/$s" ] || continue
+    (cd "$root" && SRS_TRIALS=$dir/$s cargo test --release --locked --test track -- \
+      --include-ignored --nocapture 2>&1) |
+      grep -E '^[a-z-]+(-t[0-9]+)?: vx err' |
+      sed -E "s|^([a-z-]+-t[0-9]+):|$s/\1:|; s|^(sidewinding\|helical-rolling):|sample/\1:|" |
+      sort -u >> "$out.part"
+  done
+  sort -u "$out.part" > "$out"
+  rm -f "$out.part"
+  cat "$out"
+  echo "wrote $out" >&2
+}
+
+# One line per clip: name, worst band (mm), swaps, counts equal (%), mode (true).
+table() {
+  awk '{
+    name = $1; sub(/:$/, "", name)
+    match($0, /band rms worst [0-9.]+/); worst = substr($0, RSTART + 15, RLENGTH - 15) * 10
+    match($0, /swaps [0-9]+/); swaps = substr($0, RSTART + 6, RLENGTH - 6)
+    match($0, /counts agree [0-9.]+/); counts = substr($0, RSTART + 13, RLENGTH - 13)
+    match($0, /mode [^;]+/); mode = substr($0, RSTART + 5, RLENGTH - 5)
+    printf "%s %.1f %s %s %s\n", name, worst, swaps, counts, mode
+  }' "$1" | sed -E 's/Some\(([0-9]+)\) vs /\1\//; s/None vs /-\//' | sort
+}
+
+compare() {
+  printf "%-28s %15s %11s %15s %9s\n" clip "worst band mm" swaps "counts %" "mode"
+  join <(table "$1") <(table "$2") |
+    awk '{ printf "%-28s %6.1f -> %5.1f %4d -> %3d %6.1f -> %5.1f %4s %4s\n",
+      $1, $2, $6, $3, $7, $4, $8, $5, $9 }'
+}
+
+case ${1:-} in
+  make) make_series "${2:?DIR}" ;;
+  run) run_series "${2:?DIR}" "${3:-}" ;;
+  compare) compare "${2:?A}" "${3:?B}" ;;
+  *) sed -n '2,8p' "$0" >&2; exit 2 ;;
+esac
