@@ -55,7 +55,7 @@ run_series() {
       --include-ignored --nocapture 2>&1) |
       grep -E '^[a-z-]+(-t[0-9]+)?: vx err' |
       sed -E "s|^([a-z-]+-t[0-9]+):|$s/\1:|; s|^(sidewinding\|helical-rolling):|sample/\1:|" |
-      sort -u >> "$out.part"
+      sort -u >> "$out.part" || true # a harness assertion that fails stops no run
   done
   sort -u "$out.part" > "$out"
   rm -f "$out.part"
