@@ -10,7 +10,7 @@ use crate::config::{FloorLayout, RobotSpec};
 use crate::error::{Error, Result};
 use crate::track::motion;
 use crate::track::{self, FrameTrack, TrackOptions, Tracker, VideoInfo};
-use crate::video::{self, Frame, Recycler};
+use crate::video::{self, Frame};
 
 /// Settings of the main job.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -115,69 +115,9 @@ pub const MISFIT_SHARE: f64 = 0.02;
 /// The fewest frames the main job analyses: the smoothed velocity needs three.
 pub const MIN_FRAMES: usize = 3;
 
-/// Most bytes of pictures the clip's first frames would hold while they wait for
-/// the start-up look-back ([`look_back`]): 34 frames of 1280 × 720. Without
-/// [`TrialOptions::pictures`] they hold none: the look-back, where it is needed,
-/// decodes them again ([`reread_pictures`]).
+/// Most bytes of pictures the clip's first frames may hold while they wait for the
+/// start-up look-back ([`look_back`]): 34 frames of 1280 × 720.
 pub const STARTUP_BYTES: usize = 96 << 20;
-
-/// The pictures of the frames of `held` that hold none, decoded again from `video`
-/// (frames are matched by their index in the clip; the decoder gives the same
-/// pictures each time).
-///
-/// Why: the start-up look-back is needed only where the tracker started over in the
-/// clip's first frames (sidewinding at 15° and more, of the study set; no helical
-/// clip). Holding their 31 pictures meanwhile cost every job 80 MB of fresh memory:
-/// on the helical sample about 11 000 page faults of the job's 38 000, and 6 % of
-/// its CPU time (`perf stat`, five jobs in one process, the code before and this).
-pub fn reread_pictures(video: &Path, held: &mut [Held]) -> Result<()> {
-    let mut wanted = held.iter_mut().filter(|(f, _)| f.bgr.is_empty()).peekable();
-    if wanted.peek().is_none() {
-        return Ok(());
-    }
-    let mut source = video::FrameSource::open(video)?;
-    let mut index = 0u64;
-    while let Some((frame, record)) = wanted.peek_mut() {
-        let Some(picture) = source.next_frame()? else {
-            return Err(Error::Video {
-                path: video.to_path_buf(),
-                message: format!("read again, the clip ended before frame {}", record.frame),
-            });
-        };
-        if index == record.frame {
-            if (picture.width, picture.height) != (frame.width, frame.height) {
-                return Err(Error::Video {
-                    path: video.to_path_buf(),
-                    message: format!("read again, frame {index} is another size"),
-                });
-            }
-            *frame = picture;
-            wanted.next();
-        }
-        index += 1;
-    }
-    Ok(())
-}
-
-/// `look` (a [`look_back`]) on frames whose pictures may have to be read again
-/// from `video` ([`reread_pictures`]); where they cannot be, the frames keep their
-/// records as tracked and `failed` says why.
-fn look_back_reading(
-    video: &Path,
-    mut held: Vec<Held>,
-    failed: &std::sync::Mutex<Option<String>>,
-    look: impl FnOnce(Vec<Held>) -> Vec<Held>,
-) -> Vec<Held> {
-    match reread_pictures(video, &mut held) {
-        Ok(()) => look(held),
-        Err(e) => {
-            if let Ok(mut failed) = failed.lock() {
-                *failed = Some(e.to_string());
-            }
-            held
-        }
-    }
-}
 
 /// A frame held back and its record.
 pub type Held = (Frame, FrameTrack);
@@ -346,19 +286,15 @@ struct Outbox {
     waiting: Vec<Held>,
     /// Whether the frames queued keep their pictures ([`TrialOptions::pictures`]).
     pictures: bool,
-    /// Where the pictures let go go back to the decoder.
-    recycler: Recycler,
 }
 
 impl Outbox {
-    /// An empty outbox whose frames keep their pictures only with `pictures` (the
-    /// others go back to `recycler`).
-    fn new(pictures: bool, recycler: Recycler) -> Outbox {
+    /// An empty outbox whose frames keep their pictures only with `pictures`.
+    fn new(pictures: bool) -> Outbox {
         Outbox {
             job: None,
             waiting: Vec::new(),
             pictures,
-            recycler,
         }
     }
 
@@ -401,7 +337,7 @@ impl Outbox {
     /// go, unless the outbox keeps pictures: no look-back reads a frame queued here).
     fn push(&mut self, mut held: Held) {
         if !self.pictures {
-            self.recycler.give(std::mem::take(&mut held.0.bgr));
+            held.0.bgr = Vec::new();
         }
         self.waiting.push(held);
     }
@@ -446,12 +382,11 @@ impl Drop for Outbox {
 fn report(
     held: Vec<Held>,
     frames: &mut Vec<FrameTrack>,
-    (pictures, recycler): (bool, &Recycler),
+    pictures: bool,
     mut on_frame: impl FnMut(Option<&Frame>, &FrameTrack) -> Result<()>,
 ) -> Result<()> {
     for (frame, track) in held {
         on_frame(pictures.then_some(&frame), &track)?;
-        recycler.give(frame.bgr);
         frames.push(track);
     }
     Ok(())
@@ -600,131 +535,98 @@ pub fn run(
     let mut restarts_at_first: Option<usize> = None;
     // PLAUSIBLE_SPEED's share of a frame (floor units), once the frame rate is known.
     let body_length = robot.geometry().total_length() / metres;
-    // Why the start-up look-back was left out, where reading its pictures again
-    // failed.
-    let reread_failed = std::sync::Arc::new(std::sync::Mutex::new(None::<String>));
     let release = |tracker: &Tracker, held: Vec<Held>, first: Option<usize>, fps: f64| {
         if first.is_some_and(|first| tracker.restarts > first) {
-            let per_frame = PLAUSIBLE_SPEED * body_length / fps;
-            look_back_reading(video_path, held, &reread_failed, |held| {
-                look_back(tracker, held, per_frame)
-            })
+            look_back(tracker, held, PLAUSIBLE_SPEED * body_length / fps)
         } else {
             held
         }
     };
     let mut pending: Vec<Held> = Vec::new();
-    let recycler = Recycler::default();
-    let pictures = (options.pictures, &recycler);
-    let mut outbox = Outbox::new(options.pictures, recycler.clone());
+    let pictures = options.pictures;
+    let mut outbox = Outbox::new(pictures);
     // The other explanation of each frame in `pending`, where its fit had one.
     let mut alternatives: Vec<Option<FrameTrack>> = Vec::new();
-    let info = track::stream_frames(
-        video_path,
-        &options.track,
-        &recycler,
-        |index, t, frame, info| {
-            if calibrated.is_none() {
-                calibrated = Some(setup(&frame)?);
-            }
-            let Some((calibration, tracker)) = calibrated.as_mut() else {
-                return Ok(());
-            };
-            if frame.width != calibration.image_size[0] || frame.height != calibration.image_size[1]
-            {
-                return Err(Error::Video {
-                    path: video_path.to_path_buf(),
-                    message: format!(
-                        "frame {index} is {}×{}, the calibration frame {}×{}",
-                        frame.width,
-                        frame.height,
-                        calibration.image_size[0],
-                        calibration.image_size[1]
-                    ),
-                });
-            }
-            let tracked = tracker.process(&frame, index, t);
-            if let Some(held) = startup.as_mut() {
-                restarts_at_first.get_or_insert(tracker.restarts);
-                let bytes = frame.bgr.len();
-                let frame = if options.pictures {
-                    frame
-                } else {
-                    // Read again if the look-back is needed.
-                    let Frame { width, height, bgr } = frame;
-                    recycler.give(bgr);
-                    Frame {
-                        width,
-                        height,
-                        bgr: Vec::new(),
-                    }
-                };
-                held.push((frame, tracked));
-                let audited = held.len() > 1 && index % track::AUDIT_INTERVAL == 0;
-                if audited || (held.len() + 1) * bytes > STARTUP_BYTES {
-                    let held = startup.take().unwrap_or_default();
-                    if restarts_at_first.is_some_and(|first| tracker.restarts > first) {
-                        let (copy, per_frame) =
-                            (tracker.clone(), PLAUSIBLE_SPEED * body_length / info.fps);
-                        let (path, failed) = (video_path.to_path_buf(), reread_failed.clone());
-                        let ready = outbox.spawn(move || {
-                            look_back_reading(&path, held, &failed, |held| {
-                                look_back(&copy, held, per_frame)
-                            })
-                        });
-                        report(ready, &mut frames, pictures, |f, t| {
-                            on_frame(f, t, info, calibration)
-                        })?;
-                    } else {
-                        held.into_iter().for_each(|h| outbox.push(h));
-                    }
-                    let ready = outbox.ready();
+    let info = track::stream_frames(video_path, &options.track, |index, t, frame, info| {
+        if calibrated.is_none() {
+            calibrated = Some(setup(&frame)?);
+        }
+        let Some((calibration, tracker)) = calibrated.as_mut() else {
+            return Ok(());
+        };
+        if frame.width != calibration.image_size[0] || frame.height != calibration.image_size[1] {
+            return Err(Error::Video {
+                path: video_path.to_path_buf(),
+                message: format!(
+                    "frame {index} is {}×{}, the calibration frame {}×{}",
+                    frame.width, frame.height, calibration.image_size[0], calibration.image_size[1]
+                ),
+            });
+        }
+        let tracked = tracker.process(&frame, index, t);
+        if let Some(held) = startup.as_mut() {
+            restarts_at_first.get_or_insert(tracker.restarts);
+            let bytes = frame.bgr.len();
+            held.push((frame, tracked));
+            let audited = held.len() > 1 && index % track::AUDIT_INTERVAL == 0;
+            if audited || (held.len() + 1) * bytes > STARTUP_BYTES {
+                let held = startup.take().unwrap_or_default();
+                if restarts_at_first.is_some_and(|first| tracker.restarts > first) {
+                    let (copy, per_frame) =
+                        (tracker.clone(), PLAUSIBLE_SPEED * body_length / info.fps);
+                    let ready = outbox.spawn(move || look_back(&copy, held, per_frame));
                     report(ready, &mut frames, pictures, |f, t| {
                         on_frame(f, t, info, calibration)
                     })?;
+                } else {
+                    held.into_iter().for_each(|h| outbox.push(h));
                 }
-                return Ok(());
-            }
-            let untrusted = !Tracker::trusted(&tracked);
-            let per_frame = PLAUSIBLE_SPEED * body_length / info.fps;
-            if !pending.is_empty() && (!untrusted || pending.len() >= MAX_HELD_UNTRUSTED) {
-                // One look-back at a time, each measured against the record reported just
-                // before its run.
-                let ready = outbox.finish();
+                let ready = outbox.ready();
                 report(ready, &mut frames, pictures, |f, t| {
                     on_frame(f, t, info, calibration)
                 })?;
-                let run = std::mem::take(&mut pending);
-                let alts = std::mem::take(&mut alternatives);
-                let before = frames.last();
-                if run.len() == 1 {
-                    let records = retrack_back(tracker, before, &tracked, per_frame, run, alts);
-                    report(records, &mut frames, pictures, |f, t| {
-                        on_frame(f, t, info, calibration)
-                    })?;
-                } else {
-                    let (copy, before, after) = (tracker.clone(), before.cloned(), tracked.clone());
-                    // Empty: the outbox was emptied just before.
-                    let earlier = outbox.spawn(move || {
-                        retrack_back(&copy, before.as_ref(), &after, per_frame, run, alts)
-                    });
-                    report(earlier, &mut frames, pictures, |f, t| {
-                        on_frame(f, t, info, calibration)
-                    })?;
-                }
             }
-            if untrusted {
-                alternatives.push(tracker.take_alternative(&frame));
-                pending.push((frame, tracked));
-            } else {
-                outbox.push((frame, tracked));
-            }
-            let ready = outbox.ready();
+            return Ok(());
+        }
+        let untrusted = !Tracker::trusted(&tracked);
+        let per_frame = PLAUSIBLE_SPEED * body_length / info.fps;
+        if !pending.is_empty() && (!untrusted || pending.len() >= MAX_HELD_UNTRUSTED) {
+            // One look-back at a time, each measured against the record reported just
+            // before its run.
+            let ready = outbox.finish();
             report(ready, &mut frames, pictures, |f, t| {
                 on_frame(f, t, info, calibration)
-            })
-        },
-    )?;
+            })?;
+            let run = std::mem::take(&mut pending);
+            let alts = std::mem::take(&mut alternatives);
+            let before = frames.last();
+            if run.len() == 1 {
+                let records = retrack_back(tracker, before, &tracked, per_frame, run, alts);
+                report(records, &mut frames, pictures, |f, t| {
+                    on_frame(f, t, info, calibration)
+                })?;
+            } else {
+                let (copy, before, after) = (tracker.clone(), before.cloned(), tracked.clone());
+                // Empty: the outbox was emptied just before.
+                let earlier = outbox.spawn(move || {
+                    retrack_back(&copy, before.as_ref(), &after, per_frame, run, alts)
+                });
+                report(earlier, &mut frames, pictures, |f, t| {
+                    on_frame(f, t, info, calibration)
+                })?;
+            }
+        }
+        if untrusted {
+            alternatives.push(tracker.take_alternative(&frame));
+            pending.push((frame, tracked));
+        } else {
+            outbox.push((frame, tracked));
+        }
+        let ready = outbox.ready();
+        report(ready, &mut frames, pictures, |f, t| {
+            on_frame(f, t, info, calibration)
+        })
+    })?;
     if let (Some(held), Some((calibration, tracker))) = (startup, calibrated.as_ref()) {
         // (The outbox is empty: the start-up frames never reached it.)
         let released = release(tracker, held, restarts_at_first, info.fps);
@@ -757,11 +659,6 @@ pub fn run(
         });
     };
     let mut warnings = calibration.warnings.clone();
-    if let Some(e) = reread_failed.lock().ok().and_then(|mut f| f.take()) {
-        warnings.push(format!(
-            "the clip's first frames were not tracked again backwards (reading them again failed: {e}); they keep their forward records"
-        ));
-    }
     let mut partial = false;
     if let Some(e) = &info.decode_error {
         partial = true;
@@ -1106,69 +1003,6 @@ mod tests {
     }
 
     #[test]
-    fn the_start_up_pictures_read_again_are_the_pictures_decoded() -> Result<()> {
-        let dir = tempfile::tempdir().map_err(|e| Error::Model(e.to_string()))?;
-        let path = crate::video::tests::square_clip(dir.path(), 6)?;
-        let mut source = video::FrameSource::open(&path)?;
-        let mut decoded = Vec::new();
-        while let Some(frame) = source.next_frame()? {
-            decoded.push(frame);
-        }
-        assert_eq!(decoded.len(), 6);
-        let without = |i: u64| -> Held {
-            let picture = Frame {
-                width: 64,
-                height: 48,
-                bgr: Vec::new(),
-            };
-            (picture, record(i, i as f64, Some(0.3)))
-        };
-        // Frames 2–4 of the clip, the middle one with its picture still (kept).
-        let mut held = vec![without(2), held(3, 5), without(4)];
-        reread_pictures(&path, &mut held)?;
-        assert_eq!(held[0].0, decoded[2]);
-        assert_eq!(held[1].0.bgr, vec![0; 5]);
-        assert_eq!(held[2].0, decoded[4]);
-        assert_eq!(order(&held), [2, 3, 4]);
-        // A frame past the clip's end, or another size: said, not guessed.
-        let mut late = vec![without(5), without(6)];
-        let e = reread_pictures(&path, &mut late).unwrap_err().to_string();
-        assert!(e.contains("ended before frame 6"), "{e}");
-        let mut wrong = vec![(
-            Frame {
-                width: 32,
-                height: 48,
-                bgr: Vec::new(),
-            },
-            record(1, 1.0, Some(0.3)),
-        )];
-        let e = reread_pictures(&path, &mut wrong).unwrap_err().to_string();
-        assert!(e.contains("another size"), "{e}");
-        Ok(())
-    }
-
-    #[test]
-    fn a_start_up_look_back_whose_pictures_cannot_be_read_again_keeps_the_records() {
-        let dir = tempfile::tempdir().expect("temporary folder");
-        let failed = std::sync::Mutex::new(None);
-        let mut held = vec![held(0, 0), held(1, 0)];
-        for h in &mut held {
-            h.0.bgr = Vec::new();
-        }
-        let kept = look_back_reading(&dir.path().join("gone.mp4"), held, &failed, |_| {
-            panic!("no look-back without the pictures")
-        });
-        assert_eq!(order(&kept), [0, 1]);
-        assert!(kept.iter().all(|(f, _)| f.bgr.is_empty()));
-        let said = failed
-            .lock()
-            .expect("not poisoned")
-            .clone()
-            .unwrap_or_default();
-        assert!(said.contains("gone.mp4"), "{said}");
-    }
-
-    #[test]
     fn a_run_at_the_clips_end_takes_the_records_that_follow_on_from_the_frame_before() {
         // No frame after the run: only the jumps from the frame before it count.
         let before = record(0, 0.0, Some(0.2));
@@ -1198,7 +1032,7 @@ mod tests {
 
     #[test]
     fn frames_after_a_look_back_in_flight_wait_behind_it_in_the_clips_order() {
-        let mut outbox = Outbox::new(true, Recycler::default());
+        let mut outbox = Outbox::new(true);
         outbox.push(held(0, 3));
         let (go, wait) = std::sync::mpsc::channel::<()>();
         let before = outbox.spawn(move || {
@@ -1222,7 +1056,7 @@ mod tests {
 
     #[test]
     fn a_look_back_in_flight_is_waited_for_once_the_frames_behind_it_fill_their_bytes() {
-        let mut outbox = Outbox::new(true, Recycler::default());
+        let mut outbox = Outbox::new(true);
         let (go, wait) = std::sync::mpsc::channel::<()>();
         let none = outbox.spawn(move || {
             let _ = wait.recv_timeout(std::time::Duration::from_secs(10));
@@ -1248,7 +1082,7 @@ mod tests {
 
     #[test]
     fn without_pictures_the_frames_behind_a_look_back_let_theirs_go_and_never_fill() {
-        let mut outbox = Outbox::new(false, Recycler::default());
+        let mut outbox = Outbox::new(false);
         let (go, wait) = std::sync::mpsc::channel::<()>();
         let none = outbox.spawn(move || {
             let _ = wait.recv_timeout(std::time::Duration::from_secs(10));
@@ -1287,7 +1121,7 @@ mod tests {
         let at = Point2::new(0.6, 0.3);
         body::lower_hull_height(&points, &at);
         let here = format!("{:?}", body::WarmStart::here());
-        let mut outbox = Outbox::new(true, Recycler::default());
+        let mut outbox = Outbox::new(true);
         let (tell, heard) = std::sync::mpsc::channel();
         let none = outbox.spawn(move || {
             let _ = tell.send(format!("{:?}", body::WarmStart::here()));

@@ -483,12 +483,6 @@ impl FrameSource {
 
     /// The next frame, or `None` at the end.
     pub fn next_frame(&mut self) -> Result<Option<Frame>> {
-        self.next_frame_into(Vec::new())
-    }
-
-    /// [`FrameSource::next_frame`], its bytes written into `spare` (a buffer of an
-    /// earlier frame, from a [`Recycler`]) where it holds room enough.
-    pub fn next_frame_into(&mut self, spare: Vec<u8>) -> Result<Option<Frame>> {
         let ok = self.capture.read(&mut self.mat).map_err(|e| Error::Video {
             path: self.path.clone(),
             message: format!("cannot decode a frame: {e}"),
@@ -508,53 +502,11 @@ impl FrameSource {
                 message: "frames are not 8-bit BGR".into(),
             });
         }
-        let mut bgr = spare;
-        bgr.clear();
-        bgr.extend_from_slice(bytes);
-        Ok(Some(Frame { width, height, bgr }))
-    }
-}
-
-/// Buffers of decoded pictures handed back, once their frames are done with, for
-/// the decoder to fill again ([`FrameSource::next_frame_into`]); at most
-/// [`Recycler::KEEP`] are kept, the rest let go.
-///
-/// Why: a 720p picture is 2.7 MB, which the allocator takes from the system and
-/// gives back frame after frame when the frames are let go on another thread than
-/// the decoder's; each new buffer's pages then fault in as the picture is copied
-/// into it. On the helical sample that was about 30 000 page faults a run (`perf
-/// stat -e page-faults`, the whole job, against 3 000 for decoding alone).
-#[derive(Debug, Clone, Default)]
-pub struct Recycler(std::sync::Arc<std::sync::Mutex<Vec<Vec<u8>>>>);
-
-impl Recycler {
-    /// Buffers kept at most.
-    pub const KEEP: usize = 4;
-
-    /// Hands `buffer` back (one of no capacity is let go).
-    pub fn give(&self, buffer: Vec<u8>) {
-        if buffer.capacity() == 0 {
-            return;
-        }
-        if let Ok(mut kept) = self.0.lock() {
-            if kept.len() < Self::KEEP {
-                kept.push(buffer);
-            }
-        }
-    }
-
-    /// A buffer handed back, or an empty one.
-    pub fn take(&self) -> Vec<u8> {
-        self.0
-            .lock()
-            .ok()
-            .and_then(|mut kept| kept.pop())
-            .unwrap_or_default()
-    }
-
-    /// Buffers kept now.
-    pub fn kept(&self) -> usize {
-        self.0.lock().map_or(0, |kept| kept.len())
+        Ok(Some(Frame {
+            width,
+            height,
+            bgr: bytes.to_vec(),
+        }))
     }
 }
 
@@ -637,68 +589,6 @@ pub(crate) mod tests {
             }
         }
         bgr
-    }
-
-    /// A clip of `n` frames of [`squares`], 64 × 48, lossless.
-    pub(crate) fn square_clip(dir: &Path, n: u32) -> Result<PathBuf> {
-        let path = dir.join(format!("squares{n}.mkv"));
-        let mut sink = FrameSink::create(&path, Codec::Ffv1, 25.0, 64, 48)?;
-        for k in 0..n {
-            sink.write(&Frame {
-                width: 64,
-                height: 48,
-                bgr: squares(64, 48, k),
-            })?;
-        }
-        sink.finish()?;
-        Ok(path)
-    }
-
-    #[test]
-    fn a_recycled_buffer_is_filled_with_the_same_picture_in_place() -> Result<()> {
-        let dir = tempfile::tempdir().map_err(|e| Error::Model(e.to_string()))?;
-        let path = square_clip(dir.path(), 3)?;
-        let mut fresh = FrameSource::open(&path)?;
-        let mut reusing = FrameSource::open(&path)?;
-        let recycler = Recycler::default();
-        let mut last = None;
-        while let Some(want) = fresh.next_frame()? {
-            let spare = recycler.take();
-            let (at, room) = (spare.as_ptr(), spare.capacity());
-            let got = reusing
-                .next_frame_into(spare)?
-                .ok_or_else(|| Error::Model("the second reader ended first".into()))?;
-            assert_eq!(got, want);
-            if room >= got.bgr.len() {
-                // Written where it was: no new buffer.
-                assert_eq!(got.bgr.as_ptr(), at);
-            }
-            last = Some(room);
-            recycler.give(got.bgr);
-        }
-        // From the second frame on, the first frame's buffer came back.
-        assert_eq!(last, Some(64 * 48 * 3));
-        assert!(reusing.next_frame_into(recycler.take())?.is_none());
-        Ok(())
-    }
-
-    #[test]
-    fn the_recycler_keeps_a_few_buffers_and_lets_empty_ones_go() {
-        let recycler = Recycler::default();
-        recycler.give(Vec::new());
-        assert_eq!(recycler.kept(), 0);
-        for _ in 0..Recycler::KEEP + 3 {
-            recycler.give(vec![0; 8]);
-        }
-        assert_eq!(recycler.kept(), Recycler::KEEP);
-        // Shared between its clones (the decoder's thread and the job's).
-        let other = recycler.clone();
-        assert_eq!(other.take().capacity(), 8);
-        assert_eq!(recycler.kept(), Recycler::KEEP - 1);
-        for _ in 0..Recycler::KEEP {
-            let _ = other.take();
-        }
-        assert_eq!(recycler.take().capacity(), 0);
     }
 
     #[test]

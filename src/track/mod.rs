@@ -14,7 +14,7 @@ use crate::camera::Camera;
 use crate::config::{FloorLayout, Rgb, RobotSpec};
 use crate::error::{Error, Result};
 use crate::model::predict::{self, BodySamples};
-use crate::video::{Frame, FrameSource, Recycler};
+use crate::video::{Frame, FrameSource};
 
 use body::{BandObservation, BodyFit, BodyModel, BodyState, FitSettings, Rest, Search};
 use colour::ColourTable;
@@ -1264,19 +1264,16 @@ impl Queue {
 /// through a queue of at most [`QUEUE_BYTES`] (memory stays bounded whatever the
 /// clip's length).
 /// Calls `on_frame(index, time_s, frame)` for each frame in `[start, end]`, handing
-/// the frame over (a caller that keeps it moves it, no copy). The decoder fills
-/// buffers the caller hands back to `recycler` where it can.
+/// the frame over (a caller that keeps it moves it, no copy).
 pub fn stream_frames(
     path: &Path,
     options: &TrackOptions,
-    recycler: &Recycler,
     mut on_frame: impl FnMut(u64, f64, Frame, &VideoInfo) -> Result<()>,
 ) -> Result<VideoInfo> {
     let (tx, rx) = mpsc::channel::<Message>();
     let queue = std::sync::Arc::new(Queue::default());
     let decoder_queue = std::sync::Arc::clone(&queue);
     let owned = path.to_path_buf();
-    let buffers = recycler.clone();
     let reader = std::thread::spawn(move || -> Result<()> {
         let queue = decoder_queue;
         let mut source = FrameSource::open(&owned)?;
@@ -1291,7 +1288,7 @@ pub fn stream_frames(
         }
         let mut index = 0u64;
         loop {
-            match source.next_frame_into(buffers.take()) {
+            match source.next_frame() {
                 Ok(Some(frame)) => {
                     if !queue.enter(frame.bgr.len())
                         || tx.send(Message::Frame(index, frame)).is_err()
@@ -1355,7 +1352,6 @@ pub fn stream_frames(
                 }
                 let t = index as f64 / info.fps;
                 if options.start_s.is_some_and(|s| t < s - 1e-9) {
-                    recycler.give(frame.bgr);
                     continue;
                 }
                 if options.end_s.is_some_and(|e| t > e + 1e-9) {
