@@ -80,6 +80,27 @@ compare() {
   join <(table "$1") <(table "$2") |
     awk '{ printf "%-28s %6.1f -> %5.1f %4d -> %3d %6.1f -> %5.1f %4s %4s\n",
       $1, $2, $6, $3, $7, $4, $8, $5, $9 }'
+  # Per gait, over the clips in both runs: the worst bands' geometric mean, swaps
+  # in all, the mean count agreement, clips within the issue's bounds (worst band
+  # <= 2 mm; counts >= 90 %), contact modes right.
+  echo
+  join <(table "$1") <(table "$2") |
+    awk '{
+      g = ($1 ~ /helical/) ? "helical" : "sidewinding"
+      n[g]++
+      la[g] += log($2 > 0 ? $2 : 0.01); lb[g] += log($6 > 0 ? $6 : 0.01)
+      sa[g] += $3; sb[g] += $7; ca[g] += $4; cb[g] += $8
+      ba[g] += ($2 <= 2.0); bb[g] += ($6 <= 2.0)
+      ka[g] += ($4 >= 90.0); kb[g] += ($8 >= 90.0)
+      split($5, x, "/"); ma[g] += (x[1] == x[2]); split($9, y, "/"); mb[g] += (y[1] == y[2])
+    }
+    END {
+      for (g in n) {
+        printf "%-12s %2d clips: worst band geomean %.2f -> %.2f mm, within 2 mm %d -> %d; swaps %d -> %d; counts mean %.1f -> %.1f %%, >= 90 %% on %d -> %d; modes right %d -> %d\n",
+          g, n[g], exp(la[g] / n[g]), exp(lb[g] / n[g]), ba[g], bb[g], sa[g], sb[g],
+          ca[g] / n[g], cb[g] / n[g], ka[g], kb[g], ma[g], mb[g]
+      }
+    }' | sort
 }
 
 case ${1:-} in
