@@ -87,6 +87,9 @@ pub struct Trial {
     pub off_path: Vec<bool>,
     /// Times the tracker started over from nothing.
     pub restarts: usize,
+    /// Per band, the window (frames) its floor path was smoothed over in its longest
+    /// run of frames ([`smooth_paths`]; 1: as measured).
+    pub path_windows: Vec<usize>,
     /// Whether the clip ended early (truncated or undecodable).
     pub partial: bool,
     /// Things a reader should know.
@@ -121,6 +124,88 @@ pub const STARTUP_BYTES: usize = 96 << 20;
 
 /// A frame held back and its record.
 pub type Held = (Frame, FrameTrack);
+
+/// Each band's floor path smoothed where it is smooth within its noise: over each run
+/// of consecutive frames the band is placed in, its floor points' x and y by a local
+/// quadratic ([`motion::quadratic_smooth`]) over the widest window
+/// [`motion::path_window`] finds the path a quadratic across within the points'
+/// standard errors (`BandTrack::position_sd`); a run with any point of unknown error,
+/// or shorter than two windows, is left as measured. Each frame's centroid moves by
+/// its bands' share of the change (it is the mean over all the body's bands).
+/// Returns, per band, the window of its longest run (1: as measured).
+///
+/// Why: through the video's colour a band's floor point jitters from frame to frame
+/// by about a millimetre, two at a raised head or a tail seen as a sliver, while a
+/// helical-rolling body moves a few millimetres a frame, smoothly. A sidewinding
+/// band starts and stops several times a cycle, and its residuals are then many
+/// times its noise at every window: it is left as measured. Measured against the
+/// truth of the study set (README, Accuracy).
+pub fn smooth_paths(frames: &mut [FrameTrack]) -> Vec<usize> {
+    let n = frames.iter().map(|f| f.bands.len()).max().unwrap_or(0);
+    let mut moved = vec![nalgebra::Vector2::<f64>::zeros(); frames.len()];
+    let mut windows = vec![1; n];
+    for (band, window) in windows.iter_mut().enumerate() {
+        let placed: Vec<bool> = frames
+            .iter()
+            .map(|f| f.bands.get(band).is_some_and(Option::is_some))
+            .collect();
+        let mut longest = 0;
+        let mut k = 0;
+        while k < frames.len() {
+            if !placed[k] {
+                k += 1;
+                continue;
+            }
+            let mut end = k + 1;
+            while end < frames.len()
+                && placed[end]
+                && frames[end].frame == frames[end - 1].frame + 1
+            {
+                end += 1;
+            }
+            let points: Vec<(f64, f64, f64)> = frames[k..end]
+                .iter()
+                .filter_map(|f| {
+                    let b = f.bands[band].as_ref()?;
+                    Some((b.floor.x, b.floor.y, b.position_sd.unwrap_or(f64::NAN)))
+                })
+                .collect();
+            let xs: Vec<f64> = points.iter().map(|p| p.0).collect();
+            let ys: Vec<f64> = points.iter().map(|p| p.1).collect();
+            let sds: Vec<f64> = points.iter().map(|p| p.2).collect();
+            let w = if sds.iter().all(|s| s.is_finite()) {
+                motion::path_window(&xs, &ys, &sds)
+            } else {
+                1
+            };
+            if end - k > longest {
+                longest = end - k;
+                *window = w;
+            }
+            if w > 1 {
+                let (sx, sy) = (
+                    motion::quadratic_smooth(&xs, w),
+                    motion::quadratic_smooth(&ys, w),
+                );
+                for (j, (x, y)) in (k..end).zip(sx.into_iter().zip(sy)) {
+                    if let Some(b) = frames[j].bands[band].as_mut() {
+                        moved[j] += nalgebra::Vector2::new(x - b.floor.x, y - b.floor.y);
+                        b.floor.x = x;
+                        b.floor.y = y;
+                    }
+                }
+            }
+            k = end;
+        }
+    }
+    for (f, d) in frames.iter_mut().zip(moved) {
+        let count = f.bands.len().max(1) as f64;
+        if let Some(c) = f.centroid.as_mut() {
+            *c += d / count;
+        }
+    }
+    windows
+}
 
 /// The start-up look-back: the clip's first frames, `held`, tracked again backwards
 /// from the body of the last of them, the `tracker`'s now (a copy of the tracker
@@ -689,6 +774,7 @@ pub fn run(
             ),
         });
     }
+    let path_windows = smooth_paths(&mut frames);
     let tracked = frames.iter().filter(|f| f.centroid.is_some()).count();
     if tracked == 0 {
         return Err(Error::Tracking(format!(
@@ -822,6 +908,7 @@ pub fn run(
         displacement,
         off_path,
         restarts: tracker.restarts,
+        path_windows,
         partial,
         warnings,
     })
@@ -883,6 +970,7 @@ mod tests {
             contact: true,
             height_sd: None,
             floor_sd: None,
+            position_sd: None,
         };
         FrameTrack {
             frame,
@@ -892,6 +980,80 @@ mod tests {
             contacts: rms.map(|_| 1),
             fit_rms_px: rms,
             tipping: false,
+        }
+    }
+
+    #[test]
+    fn band_paths_are_smoothed_where_smooth_and_the_centroid_moves_with_them() {
+        // 90 frames, a body moving at 0.5 units a frame; band 1 jitters about its path
+        // (uniform in ±0.17 across and along: sd 0.1), its error known; band 2 jitters
+        // the same with no known error; band 0 is exact. Frame 40 is lost (two runs).
+        let mut frames: Vec<FrameTrack> = (0..90u64)
+            .map(|f| record(f, 0.5 * f as f64, (f != 40).then_some(0.3)))
+            .collect();
+        let mut state = 12345u64;
+        let mut noise = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * 0.17
+        };
+        for f in &mut frames {
+            let (jx, jy) = (noise(), noise());
+            for i in [1, 2] {
+                if let Some(b) = f.bands[i].as_mut() {
+                    b.floor.x += jx;
+                    b.floor.y += jy;
+                    b.position_sd = (i == 1).then_some(0.1);
+                }
+            }
+            if let Some(b) = f.bands[0].as_mut() {
+                b.position_sd = Some(0.1);
+            }
+            if let Some(c) = f.centroid.as_mut() {
+                c.x += 2.0 * jx / 3.0;
+                c.y += 2.0 * jy / 3.0;
+            }
+        }
+        let before = frames.clone();
+        let windows = smooth_paths(&mut frames);
+        assert_eq!(windows, [15, 15, 1]);
+        let error = |frames: &[FrameTrack]| {
+            let e: Vec<f64> = frames
+                .iter()
+                .filter_map(|f| {
+                    let b = f.bands[1].as_ref()?;
+                    Some((b.floor.x - 0.5 * f.frame as f64 - 1.0).powi(2) + b.floor.y.powi(2))
+                })
+                .collect();
+            (e.iter().sum::<f64>() / e.len() as f64).sqrt()
+        };
+        assert!(
+            error(&frames) < 0.6 * error(&before),
+            "{} -> {}",
+            error(&before),
+            error(&frames)
+        );
+        for (f, b) in frames.iter().zip(&before) {
+            let (Some(band), Some(was)) = (&f.bands[1], &b.bands[1]) else {
+                assert!(f.centroid.is_none());
+                continue;
+            };
+            // Band 2 as it was; band 0, exact, still exact.
+            assert_eq!(f.bands[2], b.bands[2]);
+            let exact = f.bands[0].as_ref().map_or(f64::NAN, |b| b.floor.x);
+            assert!(
+                (exact - 0.5 * f.frame as f64).abs() < 1e-9,
+                "frame {}: {exact}",
+                f.frame
+            );
+            // The centroid moved by band 1's share of its change.
+            let (c, cb) = (
+                f.centroid.unwrap_or_default(),
+                b.centroid.unwrap_or_default(),
+            );
+            let moved = band.floor.coords.xy() - was.floor.coords.xy();
+            assert!(((c - cb) * 3.0 - moved).norm() < 1e-9, "frame {}", f.frame);
         }
     }
 

@@ -167,6 +167,11 @@ pub struct TrackingSummary {
     /// `BandTrack::floor_sd`): large where one view pins the height badly, a raised
     /// part of the body running across the line of sight. Image noise is not in it.
     pub floor_sd_from_height_median: Vec<Option<f64>>,
+    /// Per band, the window (frames) its floor path in `tracks.csv` is smoothed over
+    /// in its longest run of frames: a local quadratic where the path is one within
+    /// its points' standard errors, 1 where it is as measured
+    /// (`trial::smooth_paths`).
+    pub path_window_frames: Vec<usize>,
     /// How image points become floor points.
     pub mapping: &'static str,
 }
@@ -337,6 +342,7 @@ pub fn summary(trial: &Trial, context: &ReportContext, fps_given: bool) -> Summa
                     )
                 })
                 .collect(),
+            path_window_frames: trial.path_windows.clone(),
             mapping: MAPPING,
         },
         gait: GaitSummary {
@@ -553,6 +559,16 @@ pub fn markdown(s: &Summary) -> String {
             .iter()
             .enumerate()
             .map(|(i, sd)| format!("{i}: {}", fmt_opt(*sd, significant_decimals(*sd, 2))))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    md.push_str(&format!(
+        "Band paths smoothed (a local quadratic, where the path is one within its noise; window in frames per band, 1 = as measured): {}.\n\n",
+        s.tracking
+            .path_window_frames
+            .iter()
+            .enumerate()
+            .map(|(i, w)| format!("{i}: {w}"))
             .collect::<Vec<_>>()
             .join(", ")
     ));

@@ -92,6 +92,11 @@ pub struct BandTrack {
     /// before it is weighed against the fit's, [`Tracker::fused`]). `None` for a band
     /// the fit placed (interpolated).
     pub floor_sd: Option<f64>,
+    /// Standard deviation (floor units, RMS of the two horizontal directions) of
+    /// `floor`: the weighed point's ([`Tracker::fused`]: the measurement's spread and
+    /// the fit's, each the inverse of its weight), or the fit's alone where the band
+    /// was placed by it. `None` where the fit's spread is not a number.
+    pub position_sd: Option<f64>,
 }
 
 /// Everything measured in one frame.
@@ -1026,44 +1031,60 @@ impl Tracker {
                 .map(|c| c[(2, 2)])
                 .filter(|v| v.is_finite() && *v >= 0.0)
                 .map(f64::sqrt);
-            let (floor, status, pixel, floor_sd) = match (observed[i].map(|o| o.centre), fitted) {
-                (Some(obs), Some(pred)) => {
-                    // The measured centre (by coverage: a band lit from one side is
-                    // not placed towards its lit edge), less the fit's offset of a
-                    // band's visible centre from its axis, back onto the plane of its
-                    // fitted height.
-                    let radius = self.window_radius(fitted_px, i);
-                    let obs =
-                        colour::covered_centre(frame, &self.table, self.classes[i], obs, radius);
-                    let bias = pred - cam.project(&axis).unwrap_or(pred);
-                    let at = cam.pixel_to_plane(&(obs - bias), axis.z).unwrap_or(axis);
-                    // Along the ray, the measured point moves this far per unit of height.
-                    let ray = at - cam.centre();
-                    let slide = ray.xy().norm() / ray.z.abs().max(1e-9);
-                    let floor =
-                        covariance.map_or(at, |c| self.fused(&(obs - bias), &at, &axis, &c));
-                    (
-                        floor,
-                        BandStatus::Detected,
-                        obs,
-                        height_sd.map(|h| h * slide),
-                    )
-                }
-                _ => (
-                    axis,
-                    BandStatus::Interpolated,
-                    fitted.unwrap_or_default(),
-                    None,
-                ),
-            };
+            let fit_var = covariance.map(|c| (c[(0, 0)] + c[(1, 1)]) / 2.0);
+            let (floor, status, pixel, floor_sd, position_var) =
+                match (observed[i].map(|o| o.centre), fitted) {
+                    (Some(obs), Some(pred)) => {
+                        // The measured centre (by coverage: a band lit from one side is
+                        // not placed towards its lit edge), less the fit's offset of a
+                        // band's visible centre from its axis, back onto the plane of its
+                        // fitted height.
+                        let radius = self.window_radius(fitted_px, i);
+                        let obs = colour::covered_centre(
+                            frame,
+                            &self.table,
+                            self.classes[i],
+                            obs,
+                            radius,
+                        );
+                        let bias = pred - cam.project(&axis).unwrap_or(pred);
+                        let at = cam.pixel_to_plane(&(obs - bias), axis.z).unwrap_or(axis);
+                        // Along the ray, the measured point moves this far per unit of height.
+                        let ray = at - cam.centre();
+                        let slide = ray.xy().norm() / ray.z.abs().max(1e-9);
+                        let (floor, var) = covariance.map_or((at, None), |c| {
+                            let (p, v) = self.fused_with_variance(&(obs - bias), &at, &axis, &c);
+                            (p, v)
+                        });
+                        (
+                            floor,
+                            BandStatus::Detected,
+                            obs,
+                            height_sd.map(|h| h * slide),
+                            var,
+                        )
+                    }
+                    _ => (
+                        axis,
+                        BandStatus::Interpolated,
+                        fitted.unwrap_or_default(),
+                        None,
+                        fit_var,
+                    ),
+                };
             sum += floor.coords.xy();
-            bands.push(placed(i).then(|| BandTrack {
-                pixel,
-                floor: Point3::from(floor.coords * self.units_per_metre),
-                status,
-                contact,
-                height_sd: height_sd.map(|h| h * self.units_per_metre),
-                floor_sd: floor_sd.map(|h| h * self.units_per_metre),
+            bands.push(placed(i).then(|| {
+                BandTrack {
+                    pixel,
+                    floor: Point3::from(floor.coords * self.units_per_metre),
+                    status,
+                    contact,
+                    height_sd: height_sd.map(|h| h * self.units_per_metre),
+                    floor_sd: floor_sd.map(|h| h * self.units_per_metre),
+                    position_sd: position_var
+                        .filter(|v| v.is_finite() && *v >= 0.0)
+                        .map(|v| v.sqrt() * self.units_per_metre),
+                }
             }));
         }
         FrameTrack {
@@ -1091,6 +1112,7 @@ impl Tracker {
     /// ends much as measured; the fit's variance given the height (`Σxy −
     /// Σxz·Σzx/Σzz`, which leaves out that shared slide) damped the mid-body more and
     /// made the raised head worse (README, step 4).
+    #[cfg(test)]
     fn fused(
         &self,
         pixel: &Point2<f64>,
@@ -1098,6 +1120,21 @@ impl Tracker {
         axis: &Point3<f64>,
         covariance: &Matrix3<f64>,
     ) -> Point3<f64> {
+        self.fused_with_variance(pixel, measured, axis, covariance)
+            .0
+    }
+
+    /// [`Tracker::fused`], with the weighed point's variance (m², per horizontal
+    /// direction: `v_m · v_f / (v_m + v_f)` of the two points' variances, each the
+    /// mean of its two directions'); `None` where it is left the measured point for a
+    /// spread that is not a number.
+    fn fused_with_variance(
+        &self,
+        pixel: &Point2<f64>,
+        measured: &Point3<f64>,
+        axis: &Point3<f64>,
+        covariance: &Matrix3<f64>,
+    ) -> (Point3<f64>, Option<f64>) {
         let cam = self.model.camera();
         let var_measured: f64 = [Vector2::x(), Vector2::y()]
             .iter()
@@ -1109,11 +1146,14 @@ impl Tracker {
         // A spread that is not a number leaves the measured point (`f64::max` would
         // take a NaN for 0, the fit's point).
         if !var_fit.is_finite() || !total.is_finite() || total <= 0.0 {
-            return *measured;
+            return (*measured, None);
         }
         let var_fit = var_fit.max(0.0);
         let w = (var_fit / total).clamp(0.0, 1.0);
-        axis + (measured - axis) * w
+        (
+            axis + (measured - axis) * w,
+            Some(var_fit * var_measured / total / 2.0),
+        )
     }
 
     /// Whether `track` was fitted well: within [`RESTART_RMS_PX`], with at most two

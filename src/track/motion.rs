@@ -301,6 +301,100 @@ pub fn fill_gaps<T: Clone>(
     Some(out)
 }
 
+/// Windows (frames) [`path_window`] chooses among; 1 is the frame alone.
+pub const PATH_WINDOWS: [usize; 6] = [1, 5, 7, 9, 11, 15];
+/// The weights of a quadratic least-squares fit to `values[start..start + w]`
+/// evaluated at `i` (Savitzky–Golay, order 2): its value there is
+/// `Σ weights[k] · values[start + k]`. `None` for a degenerate window.
+fn quadratic_weights(start: usize, w: usize, i: usize) -> Option<Vec<f64>> {
+    let mut s = [0.0f64; 5];
+    for j in start..start + w {
+        let x = j as f64 - i as f64;
+        let mut p = 1.0;
+        for sk in &mut s {
+            *sk += p;
+            p *= x;
+        }
+    }
+    let a = nalgebra::Matrix3::new(s[0], s[1], s[2], s[1], s[2], s[3], s[2], s[3], s[4]);
+    let row = a.try_inverse()?.row(0).into_owned();
+    Some(
+        (start..start + w)
+            .map(|j| {
+                let x = j as f64 - i as f64;
+                row[0] + row[1] * x + row[2] * x * x
+            })
+            .collect(),
+    )
+}
+
+/// `values` smoothed by a local quadratic over `w` frames (Savitzky–Golay, order 2;
+/// at the ends of the series the window is shifted inside it); `values` as they are
+/// where `w` is under 5 or longer than the series.
+pub fn quadratic_smooth(values: &[f64], w: usize) -> Vec<f64> {
+    let n = values.len();
+    if w < 5 || w > n {
+        return values.to_vec();
+    }
+    (0..n)
+        .map(|i| {
+            let start = i.saturating_sub(w / 2).min(n - w);
+            quadratic_weights(start, w, i).map_or(values[i], |weights| {
+                weights
+                    .iter()
+                    .enumerate()
+                    .map(|(k, wk)| wk * values[start + k])
+                    .sum()
+            })
+        })
+        .collect()
+}
+
+/// Extra share of the noise's variance [`path_window`] lets a window's residuals
+/// carry (their own sampling spread, and a little bias).
+pub const PATH_RESIDUAL_SLACK: f64 = 0.25;
+
+/// The widest of [`PATH_WINDOWS`] over which a path `(xs, ys)` (one point per
+/// consecutive frame, each coordinate's standard error `sds`) is a local quadratic
+/// within its noise; 1 where none is. A window `w`'s residuals at the points it is
+/// centred on, `x − x̂`, have a variance of `σ²(1 − c_w)` for a path that is a
+/// quadratic across every window (`c_w`, the weight of the centre point, is the
+/// fit's leverage there); a path that bends within the window adds the bias's
+/// square. A window is taken while the residuals' variance over that factor stays
+/// within `1 +` [`PATH_RESIDUAL_SLACK`] of the mean `σ²`. One test for the whole run,
+/// not frame by frame: a sidewinding band starts and stops several times a cycle,
+/// and its residuals are then many times its noise at every window.
+pub fn path_window(xs: &[f64], ys: &[f64], sds: &[f64]) -> usize {
+    let n = xs.len().min(ys.len()).min(sds.len());
+    let noise = sds[..n].iter().map(|s| s * s).sum::<f64>() / n.max(1) as f64;
+    if !(noise.is_finite() && noise > 0.0) {
+        return 1;
+    }
+    let mut chosen = 1;
+    for &w in PATH_WINDOWS.iter().filter(|&&w| w >= 5) {
+        let h = w / 2;
+        if n < w + 2 * h {
+            break;
+        }
+        let Some(centre) = quadratic_weights(0, w, h).map(|weights| weights[h]) else {
+            break;
+        };
+        let (sx, sy) = (quadratic_smooth(&xs[..n], w), quadratic_smooth(&ys[..n], w));
+        let interior = h..n - h;
+        let count = interior.len() as f64;
+        let rss: f64 = interior
+            .map(|i| (xs[i] - sx[i]).powi(2) + (ys[i] - sy[i]).powi(2))
+            .sum();
+        let variance = rss / (2.0 * count) / (1.0 - centre);
+        if variance <= (1.0 + PATH_RESIDUAL_SLACK) * noise {
+            chosen = w;
+        } else {
+            break;
+        }
+    }
+    chosen
+}
+
 /// Savitzky–Golay (order 2) derivative of `values` sampled at `fps`, over windows of
 /// `window` samples (made odd, at least 5, at most the series); per second.
 pub fn savitzky_golay_velocity(values: &[f64], fps: f64, window: usize) -> Vec<f64> {
@@ -458,6 +552,79 @@ fn frequency_of(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A deterministic stand-in for noise: uniform in [-1, 1], fixed by `seed`.
+    fn jitter(seed: u64, n: usize) -> Vec<f64> {
+        let mut x = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (0..n)
+            .map(|_| {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((x >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_smooth_noisy_path_takes_the_widest_window_and_is_damped() {
+        let n = 120;
+        let truth: Vec<f64> = (0..n)
+            .map(|i| 3.0 + 0.4 * i as f64 - 0.002 * (i * i) as f64)
+            .collect();
+        let across: Vec<f64> = (0..n).map(|i| 1.0 - 0.1 * i as f64).collect();
+        // Exact on the path itself, at any window.
+        for w in PATH_WINDOWS {
+            for (a, b) in quadratic_smooth(&truth, w).iter().zip(&truth) {
+                assert!((a - b).abs() < 1e-9, "window {w}: {a} vs {b}");
+            }
+        }
+        // Noise uniform in ±0.17 (sd 0.1), its sd known: the widest window, and the
+        // RMS error well under half.
+        let (ex, ey) = (jitter(7, n), jitter(8, n));
+        let xs: Vec<f64> = truth.iter().zip(&ex).map(|(t, e)| t + 0.17 * e).collect();
+        let ys: Vec<f64> = across.iter().zip(&ey).map(|(t, e)| t + 0.17 * e).collect();
+        let sds = vec![0.1; n];
+        let w = path_window(&xs, &ys, &sds);
+        assert_eq!(w, 15);
+        let rms = |v: &[f64], t: &[f64]| {
+            (v.iter().zip(t).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / n as f64).sqrt()
+        };
+        let (before, after) = (rms(&xs, &truth), rms(&quadratic_smooth(&xs, w), &truth));
+        assert!(after < 0.45 * before, "{before:.4} -> {after:.4}");
+        // Told the noise is a third of what it is, the residuals give it away.
+        assert_eq!(path_window(&xs, &ys, &vec![0.033; n]), 1);
+    }
+
+    #[test]
+    fn a_path_that_stops_and_starts_is_left_as_measured() {
+        // A band at rest for 8 frames, then moving on at 2 units a frame for 7, over
+        // and over (a stretch landing and lifting off, as sidewinding's do twice a
+        // cycle): a window of 5 would round every corner off by several times the
+        // noise, so none is taken. (A single corner in a long smooth run is not
+        // caught by the one test for the run: it is rounded off.)
+        let n = 90;
+        let truth: Vec<f64> = (0..n)
+            .map(|i| {
+                let (cycle, at): (usize, usize) = (i / 15, i % 15);
+                14.0 * cycle as f64 + 2.0 * at.saturating_sub(8) as f64
+            })
+            .collect();
+        let xs: Vec<f64> = truth
+            .iter()
+            .zip(jitter(3, n))
+            .map(|(t, e)| t + 0.17 * e)
+            .collect();
+        let ys: Vec<f64> = jitter(4, n).iter().map(|e| 0.17 * e).collect();
+        assert_eq!(path_window(&xs, &ys, &vec![0.1; n]), 1);
+        // Short runs, and noise not known, are left as they are too.
+        assert_eq!(path_window(&xs[..12], &ys[..12], &[0.1; 12]), 1);
+        assert_eq!(path_window(&xs, &ys, &vec![f64::NAN; n]), 1);
+        assert_eq!(quadratic_smooth(&[1.0, 5.0, 2.0], 5), [1.0, 5.0, 2.0]);
+        assert_eq!(quadratic_smooth(&xs, 1), xs);
+    }
 
     #[test]
     fn savitzky_golay_is_exact_on_quadratics() {
