@@ -336,10 +336,21 @@ pub fn quadratic_smooth(values: &[f64], w: usize) -> Vec<f64> {
     if w < 5 || w > n {
         return values.to_vec();
     }
+    // The weights depend only on where the point sits in its window: the centred
+    // ones serve every point away from the ends.
+    let h = w / 2;
+    let centred = quadratic_weights(0, w, h);
     (0..n)
         .map(|i| {
-            let start = i.saturating_sub(w / 2).min(n - w);
-            quadratic_weights(start, w, i).map_or(values[i], |weights| {
+            let start = i.saturating_sub(h).min(n - w);
+            let own;
+            let weights = if i - start == h {
+                centred.as_deref()
+            } else {
+                own = quadratic_weights(start, w, i);
+                own.as_deref()
+            };
+            weights.map_or(values[i], |weights| {
                 weights
                     .iter()
                     .enumerate()
