@@ -130,7 +130,8 @@ pub type Held = (Frame, FrameTrack);
 /// quadratic ([`motion::quadratic_smooth`]) over the widest window
 /// [`motion::path_window`] finds the path a quadratic across within the points'
 /// standard errors (`BandTrack::position_sd`); a run with any point of unknown error,
-/// or shorter than two windows, is left as measured. Each frame's centroid moves by
+/// or under 9 frames (2w − 1 for the narrowest window, w = 5), is left as
+/// measured. Each frame's centroid moves by
 /// its bands' share of the change (it is the mean over all the body's bands).
 /// Returns, per band, the window of its longest run (1: as measured).
 ///
@@ -849,7 +850,7 @@ pub fn run(
     let repaired = off_path.iter().filter(|&&off| off).count();
     if repaired > 0 {
         warnings.push(format!(
-            "{repaired} frames fitted doubtfully have their centroid more than {:.0} % of the body's length off the path of the frames fitted well around them: the velocities take the path's there, and the cycle velocity at every frame fitted doubtfully (body.csv's x, y and tracks.csv keep the fitted body)",
+            "{repaired} frames fitted doubtfully have their centroid more than {:.0} % of the body's length off the path of the frames fitted well around them: the velocities take the path's there, and the cycle velocity at every frame fitted doubtfully (body.csv's x, y and tracks.csv keep the fitted body's, its band paths smoothed where smooth)",
             100.0 * MISFIT_SHARE
         ));
     }

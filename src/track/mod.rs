@@ -76,7 +76,8 @@ impl BandStatus {
 pub struct BandTrack {
     /// Its centre in the image: measured, or (interpolated) predicted by the fit.
     pub pixel: Point2<f64>,
-    /// Its neutral-axis point in the floor frame (floor units).
+    /// Its neutral-axis point in the floor frame (floor units); in a finished trial,
+    /// x and y smoothed along its path where that is smooth (`trial::smooth_paths`).
     pub floor: Point3<f64>,
     /// How it was obtained.
     pub status: BandStatus,
@@ -92,10 +93,11 @@ pub struct BandTrack {
     /// before it is weighed against the fit's, [`Tracker::fused`]). `None` for a band
     /// the fit placed (interpolated).
     pub floor_sd: Option<f64>,
-    /// Standard deviation (floor units, RMS of the two horizontal directions) of
-    /// `floor`: the weighed point's ([`Tracker::fused`]: the measurement's spread and
-    /// the fit's, each the inverse of its weight), or the fit's alone where the band
-    /// was placed by it. `None` where the fit's spread is not a number.
+    /// Standard deviation (floor units, RMS of the two horizontal directions) of the
+    /// point as weighed in its frame, before `trial::smooth_paths`
+    /// ([`Tracker::fused`]: the measurement's spread and the fit's, each the inverse
+    /// of its weight), or the fit's alone where the band was placed by it. `None`
+    /// where the fit gives no spread, or one that is not a number.
     pub position_sd: Option<f64>,
 }
 
@@ -1126,8 +1128,9 @@ impl Tracker {
 
     /// [`Tracker::fused`], with the weighed point's variance (m², per horizontal
     /// direction: `v_m · v_f / (v_m + v_f)` of the two points' variances, each the
-    /// mean of its two directions'); `None` where it is left the measured point for a
-    /// spread that is not a number.
+    /// mean of its two directions'; the two taken as independent, which they are not
+    /// quite, so it errs low); `None` where it is left the measured point for a
+    /// spread that is not a number, or where a pixel's step misses the plane.
     fn fused_with_variance(
         &self,
         pixel: &Point2<f64>,
@@ -1136,11 +1139,12 @@ impl Tracker {
         covariance: &Matrix3<f64>,
     ) -> (Point3<f64>, Option<f64>) {
         let cam = self.model.camera();
-        let var_measured: f64 = [Vector2::x(), Vector2::y()]
+        let steps: Vec<f64> = [Vector2::x(), Vector2::y()]
             .iter()
             .filter_map(|d| cam.pixel_to_plane(&(pixel + d * body::PIXEL_SIGMA), axis.z))
             .map(|p| (p - *measured).xy().norm_squared())
-            .sum();
+            .collect();
+        let var_measured: f64 = steps.iter().sum();
         let var_fit = covariance[(0, 0)] + covariance[(1, 1)];
         let total = var_fit.max(0.0) + var_measured;
         // A spread that is not a number leaves the measured point (`f64::max` would
@@ -1150,10 +1154,10 @@ impl Tracker {
         }
         let var_fit = var_fit.max(0.0);
         let w = (var_fit / total).clamp(0.0, 1.0);
-        (
-            axis + (measured - axis) * w,
-            Some(var_fit * var_measured / total / 2.0),
-        )
+        // The variance only where both of the pixel's steps reach the plane (else
+        // the measurement's spread is not known whole).
+        let variance = (steps.len() == 2).then(|| var_fit * var_measured / total / 2.0);
+        (axis + (measured - axis) * w, variance)
     }
 
     /// Whether `track` was fitted well: within [`RESTART_RMS_PX`], with at most two

@@ -365,9 +365,10 @@ pub fn quadratic_smooth(values: &[f64], w: usize) -> Vec<f64> {
 /// carry (their own sampling spread, and a little bias).
 pub const PATH_RESIDUAL_SLACK: f64 = 0.25;
 
-/// The widest of [`PATH_WINDOWS`] over which a path `(xs, ys)` (one point per
-/// consecutive frame, each coordinate's standard error `sds`) is a local quadratic
-/// within its noise; 1 where none is. A window `w`'s residuals at the points it is
+/// The widest of [`PATH_WINDOWS`], up to the first that fails, over which a path
+/// `(xs, ys)` (one point per consecutive frame, each coordinate's standard error
+/// `sds`) is a local quadratic within its noise; 1 where none is (and for a path
+/// under `2w − 1` points for the window `w` tried). A window `w`'s residuals at the points it is
 /// centred on, `x − x̂`, have a variance of `σ²(1 − c_w)` for a path that is a
 /// quadratic across every window (`c_w`, the weight of the centre point, is the
 /// fit's leverage there); a path that bends within the window adds the bias's
