@@ -1055,8 +1055,7 @@ impl Tracker {
                         let ray = at - cam.centre();
                         let slide = ray.xy().norm() / ray.z.abs().max(1e-9);
                         let (floor, var) = covariance.map_or((at, None), |c| {
-                            let (p, v) = self.fused_with_variance(&(obs - bias), &at, &axis, &c);
-                            (p, v)
+                            self.fused_with_variance(&(obs - bias), &at, &axis, &c)
                         });
                         (
                             floor,
@@ -1139,12 +1138,12 @@ impl Tracker {
         covariance: &Matrix3<f64>,
     ) -> (Point3<f64>, Option<f64>) {
         let cam = self.model.camera();
-        let steps: Vec<f64> = [Vector2::x(), Vector2::y()]
+        let (var_measured, steps) = [Vector2::x(), Vector2::y()]
             .iter()
             .filter_map(|d| cam.pixel_to_plane(&(pixel + d * body::PIXEL_SIGMA), axis.z))
-            .map(|p| (p - *measured).xy().norm_squared())
-            .collect();
-        let var_measured: f64 = steps.iter().sum();
+            .fold((0.0, 0), |(sum, count), p| {
+                (sum + (p - *measured).xy().norm_squared(), count + 1)
+            });
         let var_fit = covariance[(0, 0)] + covariance[(1, 1)];
         let total = var_fit.max(0.0) + var_measured;
         // A spread that is not a number leaves the measured point (`f64::max` would
@@ -1156,7 +1155,7 @@ impl Tracker {
         let w = (var_fit / total).clamp(0.0, 1.0);
         // The variance only where both of the pixel's steps reach the plane (else
         // the measurement's spread is not known whole).
-        let variance = (steps.len() == 2).then(|| var_fit * var_measured / total / 2.0);
+        let variance = (steps == 2).then(|| var_fit * var_measured / total / 2.0);
         (axis + (measured - axis) * w, variance)
     }
 
