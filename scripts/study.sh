@@ -5,6 +5,9 @@
 #   scripts/study.sh run DIR [OUT]    run the harness on them; the results to OUT
 #                                     (default DIR/harness-COMMIT.txt) and stdout
 #   scripts/study.sh compare A B      two results side by side, clip by clip
+#   scripts/study.sh onestep DIR [OUT] each frame tracked one step from the truth
+#                                     (tests/track.rs one_step_from_the_truth),
+#                                     one line per clip and a total per gait
 #
 # The series are those the README's figures come from (6 s, 1280 x 720, noise on):
 #   s1  seeds 11-18, both gaits at 0, 15, 30, 45 degrees (the harness's series 1)
@@ -103,9 +106,38 @@ compare() {
     }' | sort
 }
 
+# Every frame of every trial tracked one step from the truth (a change to how one
+# frame is processed, judged apart from the tracker's path through the frames
+# before it); one line per clip, then per gait the band-frames more than 2 cm off
+# and the swaps in all.
+one_step() {
+  local dir=$1 out=${2:-} s
+  [ -n "$out" ] || out=$dir/onestep-$(git -C "$root" rev-parse --short HEAD).txt
+  : > "$out.part"
+  for s in s1 s2 s3 s4; do
+    [ -d "$dir/$s" ] || continue
+    (cd "$root" && SRS_TRIALS=$dir/$s cargo test --release --locked --test track \
+      one_step_from_the_truth -- --ignored --nocapture 2>&1) |
+      grep -E '^one-step ' | sed -E "s|^one-step |$s/|" >> "$out.part" || true
+  done
+  sort "$out.part" > "$out"
+  rm -f "$out.part"
+  cat "$out"
+  awk '{
+      g = ($1 ~ /helical/) ? "helical" : "sidewinding"
+      match($0, /over 2 cm [0-9]+/); over[g] += substr($0, RSTART + 10, RLENGTH - 10)
+      match($0, /swaps [0-9]+/); swaps[g] += substr($0, RSTART + 6, RLENGTH - 6)
+      n[g]++
+    }
+    END { for (g in n) printf "%-12s %2d clips: over 2 cm %d, swaps %d\n", g, n[g], over[g], swaps[g] }' \
+    "$out" | sort
+  echo "wrote $out" >&2
+}
+
 case ${1:-} in
   make) make_series "${2:?DIR}" ;;
   run) run_series "${2:?DIR}" "${3:-}" ;;
   compare) compare "${2:?A}" "${3:?B}" ;;
-  *) sed -n '2,8p' "$0" >&2; exit 2 ;;
+  onestep) one_step "${2:?DIR}" "${3:-}" ;;
+  *) sed -n '2,11p' "$0" >&2; exit 2 ;;
 esac

@@ -345,13 +345,40 @@ fn a_lost_frame_is_found_again_from_the_next_one() -> TestResult {
     Ok(())
 }
 
-/// Fresh synthetic trials, one folder each under `$SRS_TRIALS` (made with
-/// `srs-track synth`; see the README for the command that makes the tilt series).
-/// Prints every criterion of issue 5 per trial; asserts the velocity one.
-/// `SRS_TRIALS=/tmp/trials cargo test --release --test track -- --ignored --nocapture`
+/// A tracker put onto the bodies another fitted to two frames (`go_on_from`, the
+/// one-step harness's way in) predicts and tracks the next frame as that one does.
 #[test]
-#[ignore = "needs trials made by srs-track synth (minutes); set SRS_TRIALS"]
-fn fresh_trials_match_their_truth() -> TestResult {
+fn going_on_from_two_fitted_bodies_tracks_the_next_frame_as_the_tracker_does() -> TestResult {
+    let (dir, mut tracker) = helical_sample_tracker()?;
+    let video = dir.join("video.mp4");
+    let frames: Vec<_> = (0..3)
+        .map(|k| read_frame(&video, k))
+        .collect::<Result<_, _>>()?;
+    tracker.process(&frames[0], 0, 0.0);
+    let before = tracker.state().ok_or("frame 0 not found")?.clone();
+    tracker.process(&frames[1], 1, 1.0 / 30.0);
+    let last = tracker.state().ok_or("frame 1 not found")?.clone();
+    let (_, mut other) = helical_sample_tracker()?;
+    other.go_on_from(&before, last);
+    // The prediction carries the bands' motion from frame 0 to 1 on.
+    assert_eq!(other.predicted(), tracker.predicted());
+    let ours = tracker.process(&frames[2], 2, 2.0 / 30.0);
+    let theirs = other.process(&frames[2], 2, 2.0 / 30.0);
+    assert!(!Tracker::doubtful(&ours), "frame 2 fitted doubtfully");
+    for (i, (a, b)) in ours.bands.iter().zip(&theirs.bands).enumerate() {
+        let (a, b) = (
+            a.as_ref().ok_or("a band left out")?,
+            b.as_ref().ok_or("a band left out")?,
+        );
+        assert_eq!(a.status, b.status, "band {i}");
+        let d = (a.floor - b.floor).norm();
+        assert!(d < 1e-6, "band {i}: {d} floor units apart");
+    }
+    Ok(())
+}
+
+/// The trial folders (those holding a `truth.json`) under `$SRS_TRIALS`, in order.
+fn trial_dirs() -> Result<Vec<std::path::PathBuf>, Box<dyn std::error::Error>> {
     let root =
         std::env::var("SRS_TRIALS").map_err(|_| "set SRS_TRIALS to a folder of synth trials")?;
     let mut dirs: Vec<_> = std::fs::read_dir(&root)?
@@ -360,6 +387,17 @@ fn fresh_trials_match_their_truth() -> TestResult {
         .filter(|p| p.join("truth.json").exists())
         .collect();
     dirs.sort();
+    Ok(dirs)
+}
+
+/// Fresh synthetic trials, one folder each under `$SRS_TRIALS` (made with
+/// `srs-track synth`; see the README for the command that makes the tilt series).
+/// Prints every criterion of issue 5 per trial; asserts the velocity one.
+/// `SRS_TRIALS=/tmp/trials cargo test --release --test track -- --ignored --nocapture`
+#[test]
+#[ignore = "needs trials made by srs-track synth (minutes); set SRS_TRIALS"]
+fn fresh_trials_match_their_truth() -> TestResult {
+    let dirs = trial_dirs()?;
     let mut failed = Vec::new();
     for dir in dirs {
         let truth: serde_json::Value =
@@ -383,6 +421,95 @@ fn fresh_trials_match_their_truth() -> TestResult {
         }
     }
     assert!(failed.is_empty(), "velocity outside the bound: {failed:?}");
+    Ok(())
+}
+
+/// Each frame of the trials under `$SRS_TRIALS` tracked one step from the truth:
+/// the tracker's body of the frame before, moved onto that frame's true band points
+/// ([`srs_track::track::body::BodyModel::fit_points`]), then the frame processed as
+/// the tracker would (measurement, fits, fresh starts where in doubt). The tracker's
+/// own path through a hard stretch hangs on every earlier frame (a change anywhere
+/// moves which explanation wins where two tie), so the whole-clip figures of a
+/// change to one frame's processing are mostly noise on the sidewinding clips at
+/// 15-45°; these are not. Prints, per trial, the RMS error of the bands placed
+/// (mm), those more than 2 cm off, identity swaps, and frames lost.
+/// `SRS_TRIALS=DIR cargo test --release --test track one_step -- --ignored --nocapture`
+#[test]
+#[ignore = "needs trials made by srs-track synth (minutes); set SRS_TRIALS"]
+fn one_step_from_the_truth() -> TestResult {
+    use nalgebra::Point3;
+    let dirs = trial_dirs()?;
+    for dir in dirs {
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let layout = FloorLayout::load(&dir.join("floor.toml"))?;
+        let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+        let metres = layout.units.metres();
+        let video = dir.join("video.mp4");
+        let first = read_frame(&video, 0)?;
+        let calibration = srs_track::calibration::calibrate(&first, &layout)?;
+        let mut tracker = Tracker::new(&robot, &calibration, metres)?;
+        let mut truth: HashMap<u64, Vec<[f64; 3]>> = HashMap::new();
+        for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
+            let row = row?;
+            let at = truth.entry(row[0].parse()?).or_default();
+            at.push([row[3].parse()?, row[4].parse()?, row[5].parse()?]);
+        }
+        let mut source = srs_track::video::FrameSource::open(&video)?;
+        let (mut sq, mut placed, mut gross, mut swaps, mut lost) = (0.0, 0usize, 0, 0, 0);
+        let mut index = 0u64;
+        let mut last = None;
+        while let Some(frame) = source.next_frame()? {
+            let true_bands = truth.get(&index).ok_or("a frame without truth")?;
+            if let (Some(state), Some(before)) = (&last, index.checked_sub(1)) {
+                let targets = |f: u64| -> Vec<Point3<f64>> {
+                    truth[&f]
+                        .iter()
+                        .map(|p| Point3::new(p[0], p[1], p[2]) * metres)
+                        .collect()
+                };
+                let moved = tracker.model().fit_points(state, &targets(before));
+                let earlier = match before.checked_sub(1) {
+                    Some(b) => tracker.model().fit_points(&moved, &targets(b)),
+                    None => moved.clone(),
+                };
+                tracker.go_on_from(&earlier, moved);
+            }
+            let record = tracker.process(&frame, index, index as f64 / 30.0);
+            last = tracker.state().cloned().or(last);
+            if record.centroid.is_none() {
+                lost += 1;
+            }
+            let verbose = std::env::var_os("SRS_ONESTEP_VERBOSE").is_some();
+            for (i, band) in record.bands.iter().enumerate() {
+                let Some(band) = band else { continue };
+                let d = |t: &[f64; 3]| (band.floor.x - t[0]).hypot(band.floor.y - t[1]);
+                let e = d(&true_bands[i]);
+                if verbose && e > 2.0 {
+                    eprintln!(
+                        "  {name} frame {index} band {i} {e:.1} cm rms {:?}",
+                        record.fit_rms_px
+                    );
+                }
+                sq += e * e;
+                placed += 1;
+                gross += usize::from(e > 2.0);
+                swaps += usize::from(
+                    true_bands
+                        .iter()
+                        .enumerate()
+                        .any(|(j, t)| j != i && d(t) < e),
+                );
+            }
+            index += 1;
+        }
+        eprintln!(
+            "one-step {name}: {placed} band-frames, rms {:.2} mm, over 2 cm {gross}, swaps {swaps}, lost {lost}",
+            10.0 * (sq / placed.max(1) as f64).sqrt()
+        );
+    }
     Ok(())
 }
 

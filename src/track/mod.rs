@@ -969,20 +969,44 @@ impl Tracker {
             index,
             time_s,
         });
-        // Predict the next frame: the fitted band positions moved as much as last time.
-        self.predicted = (0..n)
-            .map(|i| {
-                let now = fitted_px[i]?;
-                Some(match self.previous[i] {
+        self.predict_from(fitted_px);
+        self.blur_px2 = fit.state.blur_px2;
+        self.state = Some(fit.state.clone());
+        track
+    }
+
+    /// Predicts the next frame: the fitted band positions `fitted_px` moved as much
+    /// as from the last frame's (`previous`). Measured one step from the truth
+    /// (`one_step_from_the_truth` in `tests/track.rs`), this motion taken at half
+    /// or none of it put 1.3 and 2.5 times as many sidewinding band-frames more
+    /// than 2 cm off: a raised tail near the camera moves 20-40 px a frame.
+    fn predict_from(&mut self, fitted_px: Vec<Option<Point2<f64>>>) {
+        self.predicted = fitted_px
+            .iter()
+            .zip(&self.previous)
+            .map(|(now, before)| {
+                let now = (*now)?;
+                Some(match before {
                     Some(before) if (now - before).norm() < 50.0 => now + (now - before),
                     _ => now,
                 })
             })
             .collect();
         self.previous = fitted_px;
-        self.blur_px2 = fit.state.blur_px2;
-        self.state = Some(fit.state.clone());
-        track
+    }
+
+    /// Goes on from `state`, fitted to the last frame, as [`Tracker::process`]
+    /// would have after fitting `before` to the frame before it and `state` to the
+    /// last (the bands' motion between the two predicts the next frame; every band
+    /// counted as just seen); the fresh starts' schedule is kept. For a harness
+    /// that follows a clip one frame at a time from known bodies, measuring each
+    /// frame's processing apart from the frames before it.
+    pub fn go_on_from(&mut self, before: &BodyState, state: BodyState) {
+        self.previous = self.predicted_bands(before);
+        self.predict_from(self.predicted_bands(&state));
+        self.unseen.iter_mut().for_each(|u| *u = 0);
+        self.blur_px2 = state.blur_px2;
+        self.state = Some(state);
     }
 
     /// The frame's record from its fit: every band's floor point (measured ones
@@ -1210,6 +1234,12 @@ impl Tracker {
         let a = self.alternative.take()?;
         let px = self.predicted_bands(&a.fit.state);
         Some(self.frame_track(frame, &a.fit, &a.observed, &px, &a.kept, a.index, a.time_s))
+    }
+
+    /// Where each band's centre is expected in the next frame (px; `None` for a
+    /// band the last fit did not place in the image).
+    pub fn predicted(&self) -> &[Option<Point2<f64>>] {
+        &self.predicted
     }
 
     /// The body fitted to the last frame processed (`None` while lost).
