@@ -424,6 +424,141 @@ fn fresh_trials_match_their_truth() -> TestResult {
     Ok(())
 }
 
+/// A synthetic trial opened for a harness that compares the tracker with the
+/// truth frame by frame: its name, video, floor units (m), a tracker calibrated on
+/// its first frame, and each frame's true band points (floor units).
+struct TrialAtTruth {
+    name: String,
+    video: std::path::PathBuf,
+    metres: f64,
+    tracker: Tracker,
+    truth: HashMap<u64, Vec<[f64; 3]>>,
+}
+
+impl TrialAtTruth {
+    fn open(dir: &Path) -> Result<TrialAtTruth, Box<dyn std::error::Error>> {
+        let name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let layout = FloorLayout::load(&dir.join("floor.toml"))?;
+        let robot = RobotSpec::load(&dir.join("robot.toml"))?;
+        let metres = layout.units.metres();
+        let video = ["video.mp4", "video.mkv"]
+            .iter()
+            .map(|n| dir.join(n))
+            .find(|p| p.exists())
+            .ok_or("no video")?;
+        let first = read_frame(&video, 0)?;
+        let calibration = srs_track::calibration::calibrate(&first, &layout)?;
+        let tracker = Tracker::new(&robot, &calibration, metres)?;
+        let mut truth: HashMap<u64, Vec<[f64; 3]>> = HashMap::new();
+        for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
+            let row = row?;
+            let at = truth.entry(row[0].parse()?).or_default();
+            at.push([row[3].parse()?, row[4].parse()?, row[5].parse()?]);
+        }
+        Ok(TrialAtTruth {
+            name,
+            video,
+            metres,
+            tracker,
+            truth,
+        })
+    }
+
+    /// Frame `f`'s true band points (m).
+    fn points(&self, f: u64) -> Option<Vec<nalgebra::Point3<f64>>> {
+        Some(
+            self.truth
+                .get(&f)?
+                .iter()
+                .map(|p| nalgebra::Point3::new(p[0], p[1], p[2]) * self.metres)
+                .collect(),
+        )
+    }
+}
+
+/// What the image shows of each band against what the appearance model predicts for
+/// the true pose, over the frames of the trials under `$SRS_TRIALS`: the body the
+/// tracker fitted, moved onto the frame's true band points
+/// ([`srs_track::track::body::BodyModel::fit_points`]), its bands measured there
+/// ([`Tracker::observe`]). Prints per band the mean of measured less predicted
+/// centre (px) and, for the bands whose shape is measured, of the blob's covariance
+/// less the prediction's (px², the blur the fit finds not taken off; its mean
+/// printed too). A fit is drawn wherever these are not zero.
+/// `SRS_TRIALS=DIR cargo test --release --test track appearance -- --ignored --nocapture`
+#[test]
+#[ignore = "needs trials made by srs-track synth (minutes); set SRS_TRIALS"]
+fn appearance_at_the_truth() -> TestResult {
+    for dir in trial_dirs()? {
+        let mut trial = TrialAtTruth::open(&dir)?;
+        let mut source = srs_track::video::FrameSource::open(&trial.video)?;
+        let n = trial.truth.get(&0).map_or(0, Vec::len);
+        // Per band: Σ du, Σ dv, count; Σ of the three covariance differences, count.
+        let mut centres = vec![[0.0; 3]; n];
+        let mut shapes = vec![[0.0; 4]; n];
+        let (mut blur, mut fitted) = ([0.0; 3], 0.0f64);
+        let mut index = 0u64;
+        while let Some(frame) = source.next_frame()? {
+            trial.tracker.process(&frame, index, index as f64 / 30.0);
+            let (Some(state), Some(points)) = (trial.tracker.state().cloned(), trial.points(index))
+            else {
+                index += 1;
+                continue;
+            };
+            for (b, s) in blur.iter_mut().zip(state.blur_px2) {
+                *b += s;
+            }
+            fitted += 1.0;
+            let model = trial.tracker.model();
+            let at_truth = model.fit_points(&state, &points);
+            let pose = at_truth.pose(model.geometry);
+            let observed = trial.tracker.observe(&frame, &at_truth);
+            for (i, o) in observed.iter().enumerate().take(n) {
+                let (Some(o), Some(a)) = (o, model.appearance(&pose, i)) else {
+                    continue;
+                };
+                let d = o.centre - a.centre;
+                centres[i][0] += d.x;
+                centres[i][1] += d.y;
+                centres[i][2] += 1.0;
+                if let Some(c) = o.cov {
+                    for k in 0..3 {
+                        shapes[i][k] += c[k] - a.cov[k];
+                    }
+                    shapes[i][3] += 1.0;
+                }
+            }
+            index += 1;
+        }
+        let f = fitted.max(1.0);
+        eprintln!(
+            "appearance {}: the fits' mean blur [{:.2}, {:.2}, {:.2}] px²",
+            trial.name,
+            blur[0] / f,
+            blur[1] / f,
+            blur[2] / f
+        );
+        for i in 0..n {
+            let [du, dv, k] = centres[i];
+            let [a, b, c, m] = shapes[i];
+            let (k, m) = (k.max(1.0), m.max(1.0));
+            eprintln!(
+                "  band {i:2}: centre {:+.3} {:+.3} px ({} frames), shape {:+.2} {:+.2} {:+.2} px² ({} frames)",
+                du / k,
+                dv / k,
+                centres[i][2],
+                a / m,
+                b / m,
+                c / m,
+                shapes[i][3]
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Each frame of the trials under `$SRS_TRIALS` tracked one step from the truth:
 /// the tracker's body of the frame before, moved onto that frame's true band points
 /// ([`srs_track::track::body::BodyModel::fit_points`]), then the frame processed as
@@ -437,60 +572,42 @@ fn fresh_trials_match_their_truth() -> TestResult {
 #[test]
 #[ignore = "needs trials made by srs-track synth (minutes); set SRS_TRIALS"]
 fn one_step_from_the_truth() -> TestResult {
-    use nalgebra::Point3;
-    let dirs = trial_dirs()?;
-    for dir in dirs {
-        let name = dir
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let layout = FloorLayout::load(&dir.join("floor.toml"))?;
-        let robot = RobotSpec::load(&dir.join("robot.toml"))?;
-        let metres = layout.units.metres();
-        let video = dir.join("video.mp4");
-        let first = read_frame(&video, 0)?;
-        let calibration = srs_track::calibration::calibrate(&first, &layout)?;
-        let mut tracker = Tracker::new(&robot, &calibration, metres)?;
-        let mut truth: HashMap<u64, Vec<[f64; 3]>> = HashMap::new();
-        for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
-            let row = row?;
-            let at = truth.entry(row[0].parse()?).or_default();
-            at.push([row[3].parse()?, row[4].parse()?, row[5].parse()?]);
-        }
-        let mut source = srs_track::video::FrameSource::open(&video)?;
+    for dir in trial_dirs()? {
+        let mut trial = TrialAtTruth::open(&dir)?;
+        let mut source = srs_track::video::FrameSource::open(&trial.video)?;
         let (mut sq, mut placed, mut gross, mut swaps, mut lost) = (0.0, 0usize, 0, 0, 0);
         let mut index = 0u64;
         let mut last = None;
+        let verbose = std::env::var_os("SRS_ONESTEP_VERBOSE").is_some();
         while let Some(frame) = source.next_frame()? {
-            let true_bands = truth.get(&index).ok_or("a frame without truth")?;
+            let true_bands = trial
+                .truth
+                .get(&index)
+                .ok_or("a frame without truth")?
+                .clone();
             if let (Some(state), Some(before)) = (&last, index.checked_sub(1)) {
-                let targets = |f: u64| -> Vec<Point3<f64>> {
-                    truth[&f]
-                        .iter()
-                        .map(|p| Point3::new(p[0], p[1], p[2]) * metres)
-                        .collect()
-                };
-                let moved = tracker.model().fit_points(state, &targets(before));
-                let earlier = match before.checked_sub(1) {
-                    Some(b) => tracker.model().fit_points(&moved, &targets(b)),
+                let targets = trial.points(before).ok_or("a frame without truth")?;
+                let model = trial.tracker.model();
+                let moved = model.fit_points(state, &targets);
+                let earlier = match before.checked_sub(1).and_then(|b| trial.points(b)) {
+                    Some(points) => model.fit_points(&moved, &points),
                     None => moved.clone(),
                 };
-                tracker.go_on_from(&earlier, moved);
+                trial.tracker.go_on_from(&earlier, moved);
             }
-            let record = tracker.process(&frame, index, index as f64 / 30.0);
-            last = tracker.state().cloned().or(last);
+            let record = trial.tracker.process(&frame, index, index as f64 / 30.0);
+            last = trial.tracker.state().cloned().or(last);
             if record.centroid.is_none() {
                 lost += 1;
             }
-            let verbose = std::env::var_os("SRS_ONESTEP_VERBOSE").is_some();
             for (i, band) in record.bands.iter().enumerate() {
                 let Some(band) = band else { continue };
                 let d = |t: &[f64; 3]| (band.floor.x - t[0]).hypot(band.floor.y - t[1]);
                 let e = d(&true_bands[i]);
                 if verbose && e > 2.0 {
                     eprintln!(
-                        "  {name} frame {index} band {i} {e:.1} cm rms {:?}",
-                        record.fit_rms_px
+                        "  {} frame {index} band {i} {e:.1} cm rms {:?}",
+                        trial.name, record.fit_rms_px
                     );
                 }
                 sq += e * e;
@@ -506,7 +623,8 @@ fn one_step_from_the_truth() -> TestResult {
             index += 1;
         }
         eprintln!(
-            "one-step {name}: {placed} band-frames, rms {:.2} mm, over 2 cm {gross}, swaps {swaps}, lost {lost}",
+            "one-step {}: {placed} band-frames, rms {:.2} mm, over 2 cm {gross}, swaps {swaps}, lost {lost}",
+            trial.name,
             10.0 * (sq / placed.max(1) as f64).sqrt()
         );
     }
