@@ -55,7 +55,8 @@ run_series() {
   for s in s1 s2 s3 s4; do
     [ -d "$dir/$s" ] || continue
     (cd "$root" && SRS_TRIALS=$dir/$s cargo test --release --locked --test track -- \
-      --include-ignored --nocapture 2>&1) |
+      --include-ignored --skip one_step_from_the_truth --skip appearance_at_the_truth \
+      --nocapture 2>&1) |
       grep -E '^[a-z-]+(-t[0-9]+)?: vx err' |
       sed -E "s|^([a-z-]+-t[0-9]+):|$s/\1:|; s|^(sidewinding\|helical-rolling):|sample/\1:|" |
       sort -u >> "$out.part" || true # a harness assertion that fails stops no run

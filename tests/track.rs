@@ -362,7 +362,10 @@ fn going_on_from_two_fitted_bodies_tracks_the_next_frame_as_the_tracker_does() -
     other.go_on_from(&before, last);
     // The prediction carries the bands' motion from frame 0 to 1 on.
     assert_eq!(other.predicted(), tracker.predicted());
+    // Each from the same warm start of the lower-hull search (a thread's own).
+    srs_track::track::body::reset_warm_start();
     let ours = tracker.process(&frames[2], 2, 2.0 / 30.0);
+    srs_track::track::body::reset_warm_start();
     let theirs = other.process(&frames[2], 2, 2.0 / 30.0);
     assert!(!Tracker::doubtful(&ours), "frame 2 fitted doubtfully");
     for (i, (a, b)) in ours.bands.iter().zip(&theirs.bands).enumerate() {
@@ -426,7 +429,8 @@ fn fresh_trials_match_their_truth() -> TestResult {
 
 /// A synthetic trial opened for a harness that compares the tracker with the
 /// truth frame by frame: its name, video, floor units (m), a tracker calibrated on
-/// its first frame, and each frame's true band points (floor units).
+/// its first frame, and each frame's true band points (floor units, by marker; a
+/// frame without every band's truth is left out).
 struct TrialAtTruth {
     name: String,
     video: std::path::PathBuf,
@@ -452,12 +456,21 @@ impl TrialAtTruth {
         let first = read_frame(&video, 0)?;
         let calibration = srs_track::calibration::calibrate(&first, &layout)?;
         let tracker = Tracker::new(&robot, &calibration, metres)?;
-        let mut truth: HashMap<u64, Vec<[f64; 3]>> = HashMap::new();
+        let n = robot.markers.positions.len();
+        let mut rows: HashMap<u64, Vec<Option<[f64; 3]>>> = HashMap::new();
         for row in csv::Reader::from_path(dir.join("truth.csv"))?.records() {
             let row = row?;
-            let at = truth.entry(row[0].parse()?).or_default();
-            at.push([row[3].parse()?, row[4].parse()?, row[5].parse()?]);
+            let marker: usize = row[2].parse()?;
+            let at = rows.entry(row[0].parse()?).or_insert_with(|| vec![None; n]);
+            if let Some(slot) = at.get_mut(marker) {
+                *slot = Some([row[3].parse()?, row[4].parse()?, row[5].parse()?]);
+            }
         }
+        // Only the frames with every band's truth.
+        let truth = rows
+            .into_iter()
+            .filter_map(|(f, bands)| Some((f, bands.into_iter().collect::<Option<Vec<_>>>()?)))
+            .collect();
         Ok(TrialAtTruth {
             name,
             video,
@@ -576,26 +589,38 @@ fn one_step_from_the_truth() -> TestResult {
         let mut trial = TrialAtTruth::open(&dir)?;
         let mut source = srs_track::video::FrameSource::open(&trial.video)?;
         let (mut sq, mut placed, mut gross, mut swaps, mut lost) = (0.0, 0usize, 0, 0, 0);
+        // Errors in mm and the 2 cm threshold, from the floor's units.
+        let (mm, gross_at) = (1000.0 * trial.metres, 0.02 / trial.metres);
+        let verbose = std::env::var_os("SRS_ONESTEP_VERBOSE").is_some();
         let mut index = 0u64;
         let mut last = None;
-        let verbose = std::env::var_os("SRS_ONESTEP_VERBOSE").is_some();
         while let Some(frame) = source.next_frame()? {
-            let true_bands = trial
-                .truth
-                .get(&index)
-                .ok_or("a frame without truth")?
-                .clone();
-            if let (Some(state), Some(before)) = (&last, index.checked_sub(1)) {
-                let targets = trial.points(before).ok_or("a frame without truth")?;
-                let model = trial.tracker.model();
-                let moved = model.fit_points(state, &targets);
-                let earlier = match before.checked_sub(1).and_then(|b| trial.points(b)) {
-                    Some(points) => model.fit_points(&moved, &points),
-                    None => moved.clone(),
-                };
-                trial.tracker.go_on_from(&earlier, moved);
-            }
-            let record = trial.tracker.process(&frame, index, index as f64 / 30.0);
+            let time = index as f64 / 30.0;
+            let before = index.checked_sub(1);
+            let (Some(true_bands), Some(targets), Some(state)) = (
+                trial.truth.get(&index).cloned(),
+                before.and_then(|b| trial.points(b)),
+                last.clone(),
+            ) else {
+                // Frame 0, a frame after the body was lost from the start, or one
+                // without truth (or after one): tracked as the tracker would, not
+                // scored.
+                trial.tracker.process(&frame, index, time);
+                last = trial.tracker.state().cloned().or(last);
+                index += 1;
+                continue;
+            };
+            let model = trial.tracker.model();
+            let moved = model.fit_points(&state, &targets);
+            let earlier = match before
+                .and_then(|b| b.checked_sub(1))
+                .and_then(|b| trial.points(b))
+            {
+                Some(points) => model.fit_points(&moved, &points),
+                None => moved.clone(),
+            };
+            trial.tracker.go_on_from(&earlier, moved);
+            let record = trial.tracker.process(&frame, index, time);
             last = trial.tracker.state().cloned().or(last);
             if record.centroid.is_none() {
                 lost += 1;
@@ -603,16 +628,20 @@ fn one_step_from_the_truth() -> TestResult {
             for (i, band) in record.bands.iter().enumerate() {
                 let Some(band) = band else { continue };
                 let d = |t: &[f64; 3]| (band.floor.x - t[0]).hypot(band.floor.y - t[1]);
-                let e = d(&true_bands[i]);
-                if verbose && e > 2.0 {
+                let Some(e) = true_bands.get(i).map(d) else {
+                    continue;
+                };
+                if verbose && e > gross_at {
                     eprintln!(
-                        "  {} frame {index} band {i} {e:.1} cm rms {:?}",
-                        trial.name, record.fit_rms_px
+                        "  {} frame {index} band {i} {:.1} mm, fit {:?} px",
+                        trial.name,
+                        e * mm,
+                        record.fit_rms_px
                     );
                 }
                 sq += e * e;
                 placed += 1;
-                gross += usize::from(e > 2.0);
+                gross += usize::from(e > gross_at);
                 swaps += usize::from(
                     true_bands
                         .iter()
@@ -625,7 +654,7 @@ fn one_step_from_the_truth() -> TestResult {
         eprintln!(
             "one-step {}: {placed} band-frames, rms {:.2} mm, over 2 cm {gross}, swaps {swaps}, lost {lost}",
             trial.name,
-            10.0 * (sq / placed.max(1) as f64).sqrt()
+            mm * (sq / placed.max(1) as f64).sqrt()
         );
     }
     Ok(())

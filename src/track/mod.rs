@@ -976,7 +976,8 @@ impl Tracker {
     }
 
     /// Predicts the next frame: the fitted band positions `fitted_px` moved as much
-    /// as from the last frame's (`previous`). Measured one step from the truth
+    /// as from the last frame's (`previous`), where that is under 50 px (else where
+    /// they are). Measured one step from the truth
     /// (`one_step_from_the_truth` in `tests/track.rs`), this motion taken at half
     /// or none of it put 1.3 and 2.5 times as many sidewinding band-frames more
     /// than 2 cm off: a raised tail near the camera moves 20-40 px a frame.
@@ -1237,7 +1238,8 @@ impl Tracker {
     }
 
     /// Where each band's centre is expected in the next frame (px; `None` for a
-    /// band the last fit did not place in the image).
+    /// band the last fit did not place in the image): from the last frame fitted,
+    /// so after a lost frame still the prediction made before it.
     pub fn predicted(&self) -> &[Option<Point2<f64>>] {
         &self.predicted
     }
