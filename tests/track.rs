@@ -499,7 +499,9 @@ impl TrialAtTruth {
 /// ([`Tracker::observe`]). Prints per band the mean of measured less predicted
 /// centre (px) and, for the bands whose shape is measured, of the blob's covariance
 /// less the prediction's (px², the blur the fit finds not taken off; its mean
-/// printed too). A fit is drawn wherever these are not zero.
+/// printed too); and the mean of the tracked height (the tracker's own record,
+/// followed forwards) less the true one (mm). A fit is drawn wherever these are not
+/// zero.
 /// `SRS_TRIALS=DIR cargo test --release --test track appearance -- --ignored --nocapture`
 #[test]
 #[ignore = "needs trials made by srs-track synth (minutes); set SRS_TRIALS"]
@@ -507,19 +509,30 @@ fn appearance_at_the_truth() -> TestResult {
     for dir in trial_dirs()? {
         let mut trial = TrialAtTruth::open(&dir)?;
         let mut source = srs_track::video::FrameSource::open(&trial.video)?;
-        let n = trial.truth.get(&0).map_or(0, Vec::len);
-        // Per band: Σ du, Σ dv, count; Σ of the three covariance differences, count.
+        let n = trial.truth.values().map(Vec::len).max().unwrap_or(0);
+        // Per band: Σ du, Σ dv, count; Σ of the three covariance differences, count;
+        // Σ of the tracked height less the true, count.
         let mut centres = vec![[0.0; 3]; n];
         let mut shapes = vec![[0.0; 4]; n];
+        let mut heights = vec![[0.0; 2]; n];
         let (mut blur, mut fitted) = ([0.0; 3], 0.0f64);
         let mut index = 0u64;
         while let Some(frame) = source.next_frame()? {
-            trial.tracker.process(&frame, index, index as f64 / 30.0);
-            let (Some(state), Some(points)) = (trial.tracker.state().cloned(), trial.points(index))
-            else {
+            let record = trial.tracker.process(&frame, index, index as f64 / 30.0);
+            let (Some(state), Some(points), Some(true_bands)) = (
+                trial.tracker.state().cloned(),
+                trial.points(index),
+                trial.truth.get(&index),
+            ) else {
                 index += 1;
                 continue;
             };
+            for ((h, band), t) in heights.iter_mut().zip(&record.bands).zip(true_bands) {
+                if let Some(band) = band {
+                    h[0] += band.floor.z - t[2];
+                    h[1] += 1.0;
+                }
+            }
             for (b, s) in blur.iter_mut().zip(state.blur_px2) {
                 *b += s;
             }
@@ -557,15 +570,17 @@ fn appearance_at_the_truth() -> TestResult {
             let [du, dv, k] = centres[i];
             let [a, b, c, m] = shapes[i];
             let (k, m) = (k.max(1.0), m.max(1.0));
+            let [dz, placed] = heights[i];
             eprintln!(
-                "  band {i:2}: centre {:+.3} {:+.3} px ({} frames), shape {:+.2} {:+.2} {:+.2} px² ({} frames)",
+                "  band {i:2}: centre {:+.3} {:+.3} px ({} frames), shape {:+.2} {:+.2} {:+.2} px² ({} frames), height {:+.2} mm",
                 du / k,
                 dv / k,
                 centres[i][2],
                 a / m,
                 b / m,
                 c / m,
-                shapes[i][3]
+                shapes[i][3],
+                1000.0 * trial.metres * dz / placed.max(1.0)
             );
         }
     }
