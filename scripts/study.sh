@@ -72,6 +72,46 @@ run_series() {
   echo "wrote $out" >&2
 }
 
+# One line per clip: name, worst band (mm), swaps, counts equal (%), mode (true).
+table() {
+  awk '{
+    name = $1; sub(/:$/, "", name)
+    match($0, /band rms worst [0-9.]+/); worst = substr($0, RSTART + 15, RLENGTH - 15) * 10
+    match($0, /swaps [0-9]+/); swaps = substr($0, RSTART + 6, RLENGTH - 6)
+    match($0, /counts agree [0-9.]+/); counts = substr($0, RSTART + 13, RLENGTH - 13)
+    match($0, /mode [^;]+/); mode = substr($0, RSTART + 5, RLENGTH - 5)
+    printf "%s %.1f %s %s %s\n", name, worst, swaps, counts, mode
+  }' "$1" | sed -E 's/Some\(([0-9]+)\) vs /\1\//; s/None vs /-\//' | sort
+}
+
+compare() {
+  printf "%-28s %15s %11s %15s %9s\n" clip "worst band mm" swaps "counts %" "mode"
+  join <(table "$1") <(table "$2") |
+    awk '{ printf "%-28s %6.1f -> %5.1f %4d -> %3d %6.1f -> %5.1f %4s %4s\n",
+      $1, $2, $6, $3, $7, $4, $8, $5, $9 }'
+  # Per gait, over the clips in both runs: the worst bands' geometric mean, swaps
+  # in all, the mean count agreement, clips within the issue's bounds (worst band
+  # <= 2 mm; counts >= 90 %), contact modes right.
+  echo
+  join <(table "$1") <(table "$2") |
+    awk '{
+      g = ($1 ~ /helical/) ? "helical" : "sidewinding"
+      n[g]++
+      la[g] += log($2 > 0 ? $2 : 0.01); lb[g] += log($6 > 0 ? $6 : 0.01)
+      sa[g] += $3; sb[g] += $7; ca[g] += $4; cb[g] += $8
+      ba[g] += ($2 <= 2.0); bb[g] += ($6 <= 2.0)
+      ka[g] += ($4 >= 90.0); kb[g] += ($8 >= 90.0)
+      split($5, x, "/"); ma[g] += (x[1] == x[2]); split($9, y, "/"); mb[g] += (y[1] == y[2])
+    }
+    END {
+      for (g in n) {
+        printf "%-12s %2d clips: worst band geomean %.2f -> %.2f mm, within 2 mm %d -> %d; swaps %d -> %d; counts mean %.1f -> %.1f %%, >= 90 %% on %d -> %d; modes right %d -> %d\n",
+          g, n[g], exp(la[g] / n[g]), exp(lb[g] / n[g]), ba[g], bb[g], sa[g], sb[g],
+          ca[g] / n[g], cb[g] / n[g], ka[g], kb[g], ma[g], mb[g]
+      }
+    }' | sort
+}
+
 # Every frame of every trial tracked one step from the truth (a change to how one
 # frame is processed, judged apart from the tracker's path through the frames
 # before it); one line per clip, then per gait the band-frames more than 2 cm off
