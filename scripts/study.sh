@@ -64,7 +64,7 @@ run_series() {
   local dir=$1 out=${2:-}
   [ -n "$out" ] || out=$dir/harness-$(git -C "$root" rev-parse --short HEAD).txt
   per_series "$dir" -- --include-ignored --skip one_step_from_the_truth \
-    --skip appearance_at_the_truth --nocapture |
+    --skip appearance_at_the_truth --skip rest_at_the_truth --nocapture |
     grep -E '^s[0-9] [a-z-]+(-t[0-9]+)?: vx err' |
     sed -E "s|^(s[0-9]) ([a-z-]+-t[0-9]+):|\1/\2:|; s|^s[0-9] (sidewinding\|helical-rolling):|sample/\1:|" |
     sort -u > "$out" || true

@@ -7,11 +7,14 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use common::{repo_path, run_sample, TestResult};
+use nalgebra::Point3;
 use srs_track::config::{FloorLayout, RobotSpec};
+use srs_track::track::body::{lower_hull_height, BodyModel, BodyState, FitSettings, Rest};
 use srs_track::track::motion::savitzky_golay_velocity;
 use srs_track::track::{FrameTrack, Tracker};
 use srs_track::trial::{self, Trial, TrialOptions};
 use srs_track::video::read_frame;
+use srs_track::video::Frame;
 
 /// How a trial's measurement compares with its truth.
 #[derive(Debug)]
@@ -480,6 +483,37 @@ impl TrialAtTruth {
         })
     }
 
+    /// Tracks the trial's video, handing `visit` each frame the tracker placed the
+    /// body in and that has its truth: the frame, its index, its record, the fitted
+    /// body, and the frame's true band points (m, and as `truth.csv` gives them).
+    fn follow(
+        &mut self,
+        mut visit: impl FnMut(
+            &TrialAtTruth,
+            &Frame,
+            u64,
+            &FrameTrack,
+            &BodyState,
+            &[Point3<f64>],
+            &[[f64; 3]],
+        ),
+    ) -> TestResult {
+        let mut source = srs_track::video::FrameSource::open(&self.video)?;
+        let mut index = 0u64;
+        while let Some(frame) = source.next_frame()? {
+            let record = self.tracker.process(&frame, index, index as f64 / 30.0);
+            if let (Some(state), Some(points), Some(truth)) = (
+                self.tracker.state().cloned(),
+                self.points(index),
+                self.truth.get(&index),
+            ) {
+                visit(self, &frame, index, &record, &state, &points, truth);
+            }
+            index += 1;
+        }
+        Ok(())
+    }
+
     /// Frame `f`'s true band points (m).
     fn points(&self, f: u64) -> Option<Vec<nalgebra::Point3<f64>>> {
         Some(
@@ -508,7 +542,6 @@ impl TrialAtTruth {
 fn appearance_at_the_truth() -> TestResult {
     for dir in trial_dirs()? {
         let mut trial = TrialAtTruth::open(&dir)?;
-        let mut source = srs_track::video::FrameSource::open(&trial.video)?;
         let n = trial.truth.values().map(Vec::len).max().unwrap_or(0);
         // Per band: Σ du, Σ dv, count; Σ of the three covariance differences, count;
         // Σ of the tracked height less the true, count.
@@ -516,17 +549,7 @@ fn appearance_at_the_truth() -> TestResult {
         let mut shapes = vec![[0.0; 4]; n];
         let mut heights = vec![[0.0; 2]; n];
         let (mut blur, mut fitted) = ([0.0; 3], 0.0f64);
-        let mut index = 0u64;
-        while let Some(frame) = source.next_frame()? {
-            let record = trial.tracker.process(&frame, index, index as f64 / 30.0);
-            let (Some(state), Some(points), Some(true_bands)) = (
-                trial.tracker.state().cloned(),
-                trial.points(index),
-                trial.truth.get(&index),
-            ) else {
-                index += 1;
-                continue;
-            };
+        trial.follow(|trial, frame, _, record, state, points, true_bands| {
             for ((h, band), t) in heights.iter_mut().zip(&record.bands).zip(true_bands) {
                 if let Some(band) = band {
                     h[0] += band.floor.z - t[2];
@@ -538,9 +561,9 @@ fn appearance_at_the_truth() -> TestResult {
             }
             fitted += 1.0;
             let model = trial.tracker.model();
-            let at_truth = model.fit_points(&state, &points);
+            let at_truth = model.fit_points(state, points);
             let pose = at_truth.pose(model.geometry);
-            let observed = trial.tracker.observe(&frame, &at_truth);
+            let observed = trial.tracker.observe(frame, &at_truth);
             for (i, o) in observed.iter().enumerate().take(n) {
                 let (Some(o), Some(a)) = (o, model.appearance(&pose, i)) else {
                     continue;
@@ -556,8 +579,7 @@ fn appearance_at_the_truth() -> TestResult {
                     shapes[i][3] += 1.0;
                 }
             }
-            index += 1;
-        }
+        })?;
         let f = fitted.max(1.0);
         eprintln!(
             "appearance {}: the fits' mean blur [{:.2}, {:.2}, {:.2}] px²",
@@ -671,6 +693,143 @@ fn one_step_from_the_truth() -> TestResult {
             trial.name,
             mm * (sq / placed.max(1) as f64).sqrt()
         );
+    }
+    Ok(())
+}
+
+/// The height of the lower hull under the centre of mass of `state` above its lowest
+/// skin point (m): zero for a body at rest on a facet, more for one tipping over.
+/// From the skin's lowest points every centimetre of arc length (the tracker's rest
+/// constraint takes them every 4 cm).
+fn rest_height(model: &BodyModel, state: &BodyState) -> f64 {
+    let pose = state.pose(model.geometry);
+    let length = model.geometry.total_length();
+    let r = model.geometry.radius;
+    let count = (length / 0.01).ceil() as usize;
+    let (mut points, mut com) = (Vec::with_capacity(count + 1), nalgebra::Vector2::zeros());
+    for k in 0..=count {
+        let f = pose.frame_at_arc_length(length * k as f64 / count as f64);
+        let axis = f * nalgebra::Point3::origin();
+        let t = f.rotation * nalgebra::Vector3::z();
+        let tz = t.z.clamp(-1.0, 1.0);
+        let across = (1.0 - tz * tz).sqrt();
+        let side = if across > 1e-9 {
+            t.xy() * (r * tz / across)
+        } else {
+            nalgebra::Vector2::zeros()
+        };
+        points.push(nalgebra::Point3::new(
+            axis.x + side.x,
+            axis.y + side.y,
+            axis.z - r * across,
+        ));
+        // Uniform mass per length, the two ends half a spacing each.
+        let w = if k == 0 || k == count { 0.5 } else { 1.0 };
+        com += axis.coords.xy() * (w / count as f64);
+    }
+    let lowest = points.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    lower_hull_height(&points, &nalgebra::Point2::from(com)).unwrap_or(lowest) - lowest
+}
+
+/// Whether the true bodies of the trials under `$SRS_TRIALS` rest on a facet of
+/// their lower hull or tip over (the hull under the centre of mass more than 1 mm
+/// above the lowest point, [`rest_height`] of the body moved onto the frame's true
+/// band points), against the tracker's record (`FrameTrack::tipping`): frames in
+/// each of the four cases, and the RMS of the tracked band heights less the true
+/// there. Then, per band, the mean and RMS height error (mm) of fits started from
+/// the true pose on the bands measured there (no depth prior), at rest and tipping:
+/// where a rest the truth does not keep draws the fit. With `SRS_FRAMES` set, a line
+/// per frame too (the truth's rest height, the record's, each band's height error).
+/// `SRS_TRIALS=DIR cargo test --release --test track rest_at -- --ignored --nocapture`
+#[test]
+#[ignore = "needs trials made by srs-track synth (minutes); set SRS_TRIALS"]
+fn rest_at_the_truth() -> TestResult {
+    let rests = [
+        ("at rest", FitSettings::default()),
+        (
+            "tipping",
+            FitSettings {
+                rest: Rest::Lowest,
+                ..FitSettings::default()
+            },
+        ),
+    ];
+    for dir in trial_dirs()? {
+        let mut trial = TrialAtTruth::open(&dir)?;
+        let n = trial.truth.values().map(Vec::len).max().unwrap_or(0);
+        let mm = 1000.0 * trial.metres;
+        // [truth tips][tracker tips]: frames, Σ height error², band-frames.
+        let mut cases = [[(0usize, 0.0f64, 0usize); 2]; 2];
+        // Per fit from the truth, per band: Σ error, Σ error², count (m).
+        let mut from_truth = vec![vec![[0.0f64; 3]; n]; rests.len()];
+        trial.follow(|trial, frame, index, record, state, points, truth| {
+            let model = trial.tracker.model();
+            let at_truth = model.fit_points(state, points);
+            let rest = rest_height(model, &at_truth);
+            let tips = rest > 0.001;
+            let errors: Vec<Option<f64>> = record
+                .bands
+                .iter()
+                .zip(truth)
+                .map(|(b, t)| b.as_ref().map(|b| (b.floor.z - t[2]) * mm))
+                .collect();
+            let case = &mut cases[usize::from(tips)][usize::from(record.tipping)];
+            case.0 += 1;
+            for e in errors.iter().flatten() {
+                case.1 += e * e;
+                case.2 += 1;
+            }
+            if std::env::var_os("SRS_FRAMES").is_some() {
+                let shown: Vec<String> = errors
+                    .iter()
+                    .map(|e| e.map_or("    -".into(), |e| format!("{e:+5.1}")))
+                    .collect();
+                eprintln!(
+                    "rest {} frame {index}: truth {:.2} mm ({}), record {}; height error (mm) {}",
+                    trial.name,
+                    rest * 1000.0,
+                    if tips { "tipping" } else { "at rest" },
+                    if record.tipping { "tipping" } else { "at rest" },
+                    shown.join(" ")
+                );
+            }
+            let observed = trial.tracker.observe(frame, &at_truth);
+            for ((_, settings), sums) in rests.iter().zip(&mut from_truth) {
+                let fit = model.hold_depths(None, || model.fit(&at_truth, &observed, settings));
+                let pose = fit.state.pose(model.geometry);
+                for (i, sum) in sums.iter_mut().enumerate() {
+                    let dz = model.band_point(&pose, i).z - points[i].z;
+                    sum[0] += dz;
+                    sum[1] += dz * dz;
+                    sum[2] += 1.0;
+                }
+            }
+        })?;
+        eprintln!("rest {}:", trial.name);
+        for (t, row) in cases.iter().enumerate() {
+            for (r, &(frames, sq, count)) in row.iter().enumerate() {
+                let name = |tips: usize| ["at rest", "tipping"][tips];
+                eprintln!(
+                    "  truth {}, record {}: {frames} frames, tracked heights {:.1} mm RMS off",
+                    name(t),
+                    name(r),
+                    (sq / count.max(1) as f64).sqrt()
+                );
+            }
+        }
+        for ((name, _), sums) in rests.iter().zip(&from_truth) {
+            let bands: Vec<String> = sums
+                .iter()
+                .map(|[s, ss, c]| {
+                    let c = c.max(1.0);
+                    format!("{:+.1}/{:.1}", 1000.0 * s / c, 1000.0 * (ss / c).sqrt())
+                })
+                .collect();
+            eprintln!(
+                "  fitted {name} from the truth, height error mean/RMS (mm) per band: {}",
+                bands.join(" ")
+            );
+        }
     }
     Ok(())
 }
