@@ -9,6 +9,7 @@ use std::path::Path;
 use common::{repo_path, run_sample, TestResult};
 use nalgebra::Point3;
 use srs_track::config::{FloorLayout, RobotSpec};
+use srs_track::model::predict::BodySamples;
 use srs_track::track::body::{lower_hull_height, BodyModel, BodyState, FitSettings, Rest};
 use srs_track::track::motion::savitzky_golay_velocity;
 use srs_track::track::{FrameTrack, Tracker};
@@ -699,36 +700,17 @@ fn one_step_from_the_truth() -> TestResult {
 
 /// The height of the lower hull under the centre of mass of `state` above its lowest
 /// skin point (m): zero for a body at rest on a facet, more for one tipping over.
-/// From the skin's lowest points every centimetre of arc length (the tracker's rest
-/// constraint takes them every 4 cm).
+/// From the body sampled every centimetre of arc length (`BodySamples`, the gait
+/// model's; the tracker's rest constraint takes samples every 4 cm).
 fn rest_height(model: &BodyModel, state: &BodyState) -> f64 {
-    let pose = state.pose(model.geometry);
-    let length = model.geometry.total_length();
-    let r = model.geometry.radius;
-    let count = (length / 0.01).ceil() as usize;
-    let (mut points, mut com) = (Vec::with_capacity(count + 1), nalgebra::Vector2::zeros());
-    for k in 0..=count {
-        let f = pose.frame_at_arc_length(length * k as f64 / count as f64);
-        let axis = f * nalgebra::Point3::origin();
-        let t = f.rotation * nalgebra::Vector3::z();
-        let tz = t.z.clamp(-1.0, 1.0);
-        let across = (1.0 - tz * tz).sqrt();
-        let side = if across > 1e-9 {
-            t.xy() * (r * tz / across)
-        } else {
-            nalgebra::Vector2::zeros()
-        };
-        points.push(nalgebra::Point3::new(
-            axis.x + side.x,
-            axis.y + side.y,
-            axis.z - r * across,
-        ));
-        // Uniform mass per length, the two ends half a spacing each.
-        let w = if k == 0 || k == count { 0.5 } else { 1.0 };
-        com += axis.coords.xy() * (w / count as f64);
-    }
+    let samples = BodySamples::with_spacing(&state.pose(model.geometry), 0.01);
+    let up = nalgebra::Vector3::z();
+    let points: Vec<Point3<f64>> = (0..samples.centres.len())
+        .map(|j| samples.centres[j] + samples.lowest_direction(j, &up).0 * samples.radius)
+        .collect();
     let lowest = points.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
-    lower_hull_height(&points, &nalgebra::Point2::from(com)).unwrap_or(lowest) - lowest
+    let com = samples.centre_of_mass();
+    lower_hull_height(&points, &nalgebra::Point2::new(com.x, com.y)).unwrap_or(lowest) - lowest
 }
 
 /// Whether the true bodies of the trials under `$SRS_TRIALS` rest on a facet of
